@@ -1,0 +1,234 @@
+"""The :class:`Anatomy` and its loader :func:`load_anatomy`."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .._checks import finite_array
+from ..errors import InputError
+from ..resources import find_resource
+from .bones import BoneMesh, file_sha256, load_mesh
+from .glenoid import Glenoid, detect_glenoid, label_scapula_regions
+from .muscles import SPECIFIC_TENSION_PA, MuscleSegment, read_muscle_table, default_muscle_table_path
+from .registration import (
+    DEFAULT_SCAPULA_JOINT_CENTER, R_J_OPENSIM, PointResidual, Registration, epicondyle_midpoint,
+    fit_humeral_head, fit_rotations,
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Anatomy:
+    """A complete shoulder model in the joint frame J (SI units).
+
+    Attributes
+    ----------
+    identifier : str
+        ``name@hash``: a short content hash of the meshes, table and options,
+        so results can say which anatomy produced them.
+    humerus : BoneMesh
+        In the humerus frame H (= J at rest; origin at the head centre).
+    scapula : BoneMesh
+        In J, with acromion and coracoid labelled.
+    head_center_m : (3,) float, m
+        Humeral head sphere centre in J (the origin, by construction).
+    head_radius_m : float, m
+    glenoid : Glenoid
+    muscles : tuple of MuscleSegment
+    registration : Registration
+    """
+
+    identifier: str
+    humerus: BoneMesh
+    scapula: BoneMesh
+    head_center_m: np.ndarray
+    head_radius_m: float
+    glenoid: Glenoid
+    muscles: tuple[MuscleSegment, ...]
+    registration: Registration
+
+    @property
+    def muscle_ids(self) -> tuple[str, ...]:
+        return tuple(m.id for m in self.muscles)
+
+    def muscle(self, muscle_id: str) -> MuscleSegment:
+        """The segment with this id; InputError naming the known ids otherwise."""
+        for m in self.muscles:
+            if m.id == muscle_id:
+                return m
+        raise InputError(f"unknown muscle id {muscle_id!r}; known ids are {list(self.muscle_ids)}.")
+
+    def select(self, muscle_ids) -> tuple[MuscleSegment, ...]:
+        """Segments for an iterable of ids (or a comma-separated string), in the given order."""
+        if isinstance(muscle_ids, str):
+            muscle_ids = [s.strip() for s in muscle_ids.split(",") if s.strip()]
+        ids = list(muscle_ids)
+        if not ids:
+            raise InputError("muscle_ids must name at least one segment, given an empty selection.")
+        return tuple(self.muscle(i) for i in ids)
+
+    @property
+    def fmax_N(self) -> np.ndarray:
+        """(27,) maximum forces, N, in muscle order."""
+        return np.array([m.fmax_N for m in self.muscles])
+
+    @property
+    def pcsa_m2(self) -> np.ndarray:
+        return np.array([m.pcsa_m2 for m in self.muscles])
+
+
+def default_mesh_path(bone: str) -> Path:
+    """Path of a packaged default bone mesh (``humerus`` or ``scapula``)."""
+    return find_resource(f"meshes/{bone}.stl")
+
+
+_CACHE: dict[tuple, Anatomy] = {}
+
+
+def load_anatomy(
+    humerus_mesh: str | Path | None = None,
+    scapula_mesh: str | Path | None = None,
+    muscle_table: str | Path | None = None,
+    *,
+    R_J_mesh: np.ndarray | None = None,
+    scapula_joint_center: np.ndarray | None = None,
+    name: str | None = None,
+) -> Anatomy:
+    """Load the default anatomy or a subject-specific one.
+
+    Parameters
+    ----------
+    humerus_mesh, scapula_mesh : path, optional
+        Right-side bone meshes in metres, each in a body frame whose axes
+        relate to J by ``R_J_mesh`` at the rest pose (default: the packaged
+        MoBL-ARMS/MyoSuite meshes).
+    muscle_table : path, optional
+        CSV in the schema of the packaged thesis table (normalised
+        coordinates in J, see ``shoulder_drake/data/README.md``).
+    R_J_mesh : (3, 3) float, optional
+        Rotation taking mesh-frame vectors to J axes (default OpenSim's
+        X anterior, Y superior, Z lateral).
+    scapula_joint_center : (3,) float, m, optional
+        Glenohumeral rotation centre in the scapula mesh frame (default
+        the source model's value; required in spirit for user meshes).
+    name : str, optional
+        Label for the identifier (default ``default`` or ``custom``).
+
+    Returns
+    -------
+    Anatomy
+        Cached per argument set: repeated calls return the same object.
+    """
+    h_path = Path(humerus_mesh) if humerus_mesh is not None else default_mesh_path("humerus")
+    s_path = Path(scapula_mesh) if scapula_mesh is not None else default_mesh_path("scapula")
+    t_path = Path(muscle_table) if muscle_table is not None else default_muscle_table_path()
+    R = R_J_OPENSIM if R_J_mesh is None else finite_array("R_J_mesh", R_J_mesh, (3, 3))
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise InputError(f"R_J_mesh must be a proper rotation matrix, given {R.tolist()}.")
+    c_s = (DEFAULT_SCAPULA_JOINT_CENTER if scapula_joint_center is None
+           else finite_array("scapula_joint_center", scapula_joint_center, (3,)))
+    for arg, p in (("humerus_mesh", h_path), ("scapula_mesh", s_path), ("muscle_table", t_path)):
+        if not p.is_file():
+            raise InputError(f"{arg} file does not exist: {str(p)!r}.")
+    is_default = humerus_mesh is None and scapula_mesh is None and muscle_table is None
+    label = name or ("default" if is_default and R_J_mesh is None and scapula_joint_center is None
+                     else "custom")
+    hashes = (file_sha256(h_path), file_sha256(s_path), file_sha256(t_path))
+    key = (hashes, R.tobytes(), np.asarray(c_s).tobytes(), label)
+    if key in _CACHE:
+        return _CACHE[key]
+    anatomy = _build(h_path, s_path, t_path, R, np.asarray(c_s, float), hashes, label)
+    _CACHE[key] = anatomy
+    return anatomy
+
+
+def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndarray,
+           hashes: tuple[str, str, str], label: str) -> Anatomy:
+    rows = read_muscle_table(t_path)
+    h_raw = load_mesh(h_path, "humerus_mesh")
+    s_raw = load_mesh(s_path, "scapula_mesh")
+
+    # 1. Head sphere in J axes; its centre is J's origin.
+    hv_axes = h_raw.vertices @ R.T
+    head = fit_humeral_head(hv_axes, h_raw.vertex_normals @ R.T)
+    hv_c = hv_axes - head.center
+    sv_c = (s_raw.vertices - c_s) @ R.T
+    humerus_length = float(hv_c[:, 2].max() - hv_c[:, 2].min())
+
+    # Refined (wrapping) surfaces before the fitted rotation.
+    h0 = BoneMesh.build("humerus", hv_c, h_raw.faces, str(h_path), hashes[0])
+    s0 = BoneMesh.build("scapula", sv_c, s_raw.faces, str(s_path), hashes[1])
+
+    # 2-4. Rotations and scale.
+    on_h = [r for r in rows if r.insertion_body == "humerus"]
+    on_s = [r for r in rows if r.origin_body == "scapula"]
+    scale, R_h, R_s, dist = fit_rotations(
+        lambda q: h0.closest(q)[1], lambda q: s0.closest(q)[1],
+        np.array([r.insertion for r in on_h]).reshape(-1, 3), np.array([r.origin for r in on_s]).reshape(-1, 3),
+        humerus_length, epicondyle_midpoint(hv_c))
+    humerus = BoneMesh.build("humerus", hv_c @ R_h.T, h_raw.faces, str(h_path), hashes[0])
+    scapula = BoneMesh.build("scapula", sv_c @ R_s.T, s_raw.faces, str(s_path), hashes[1])
+    elbow = R_h @ epicondyle_midpoint(hv_c)
+    tilt = float(np.arctan2(np.hypot(elbow[0], elbow[1]), -elbow[2]))
+
+    glenoid = detect_glenoid(scapula, head.radius)
+    scapula = scapula.with_regions(label_scapula_regions(scapula, glenoid))
+
+    # 5. Snap attachments onto their bones.
+    length = scale * humerus_length
+    ins_tab = np.array([r.insertion for r in rows]) * length
+    org_tab = np.array([r.origin for r in rows]) * length
+    ins_snap, ins_d = ins_tab.copy(), np.zeros(len(rows))
+    org_snap, org_d = org_tab.copy(), np.zeros(len(rows))
+    hi = [k for k, r in enumerate(rows) if r.insertion_body == "humerus"]
+    si = [k for k, r in enumerate(rows) if r.origin_body == "scapula"]
+    if hi:
+        c, d, _ = humerus.closest(ins_tab[hi])
+        ins_snap[hi], ins_d[hi] = c, d
+    if si:
+        c, d, _ = scapula.closest(org_tab[si])
+        org_snap[si], org_d[si] = c, d
+    muscles = tuple(
+        MuscleSegment(
+            id=r.id, name=r.name, muscle=r.muscle, group=r.group, pcsa_m2=r.pcsa_mm2 * 1e-6,
+            fmax_N=SPECIFIC_TENSION_PA * r.pcsa_mm2 * 1e-6, insertion_body=r.insertion_body,
+            origin_body=r.origin_body, p_H_insertion=_ro(ins_snap[k]), p_J_origin=_ro(org_snap[k]),
+            p_H_insertion_table=_ro(ins_tab[k]), p_J_origin_table=_ro(org_tab[k]),
+            insertion_snap_m=float(ins_d[k]), origin_snap_m=float(org_d[k]),
+            initial_direction=_ro(r.initial_direction), table4_label=r.table4_label,
+        )
+        for k, r in enumerate(rows)
+    )
+    n_h = len(on_h)
+    residuals = tuple(PointResidual(r.id, "insertion", "humerus", float(dist[k])) for k, r in enumerate(on_h)) + \
+        tuple(PointResidual(r.id, "origin", "scapula", float(dist[n_h + k])) for k, r in enumerate(on_s))
+    registration = Registration(
+        scale=scale, humerus_length_m=humerus_length, R_JH_mesh=_ro(R_h @ R), R_J_scapula_mesh=_ro(R_s @ R),
+        p_mesh_head_center=_ro(head.center @ R), p_scapula_mesh_joint_center=_ro(c_s),
+        humerus_rms_m=float(np.sqrt(np.mean(dist[:n_h] ** 2))) if n_h else 0.0,
+        scapula_rms_m=float(np.sqrt(np.mean(dist[n_h:] ** 2))) if len(on_s) else 0.0,
+        humerus_axis_tilt_rad=tilt, residuals=residuals)
+    digest = hashlib.sha256("".join(hashes).encode() + R.tobytes() + c_s.tobytes()).hexdigest()[:12]
+    return Anatomy(
+        identifier=f"{label}@{digest}", humerus=humerus, scapula=scapula, head_center_m=_ro(np.zeros(3)),
+        head_radius_m=head.radius, glenoid=glenoid, muscles=muscles, registration=registration)
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+def mesh_in_frame(bone: BoneMesh, refined: bool = True) -> trimesh.Trimesh:
+    """A trimesh of a bone in its body frame (refined by default)."""
+    if refined:
+        return bone.trimesh
+    return trimesh.Trimesh(bone.vertices, bone.faces, process=False)
+
+
+__all__ = ["Anatomy", "load_anatomy", "default_mesh_path", "mesh_in_frame"]

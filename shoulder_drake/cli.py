@@ -1,0 +1,146 @@
+"""Command line: ``shoulder-drake <command>``.  Thin: all work is in the package.
+
+Degrees appear only here (``--elevation-deg``); everything below is SI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+from .errors import ShoulderDrakeError
+
+
+def _vec(text: str) -> np.ndarray:
+    try:
+        v = np.array([float(s) for s in text.split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, given {text!r}") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected three finite comma-separated numbers, given {text!r}")
+    return v
+
+
+def _add_anatomy_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("anatomy (default: the packaged thesis model)")
+    g.add_argument("--humerus-mesh", metavar="PATH", help="humerus mesh in metres, OpenSim axes")
+    g.add_argument("--scapula-mesh", metavar="PATH", help="scapula mesh in metres, OpenSim axes")
+    g.add_argument("--muscle-table", metavar="CSV", help="muscle table in the packaged CSV schema")
+    g.add_argument("--scapula-joint-center-m", metavar="X,Y,Z", type=_vec,
+                   help="glenohumeral centre in the scapula mesh frame, m")
+
+
+def _anatomy(args: argparse.Namespace):
+    from .anatomy import load_anatomy
+
+    return load_anatomy(args.humerus_mesh, args.scapula_mesh, args.muscle_table,
+                        scapula_joint_center=args.scapula_joint_center_m)
+
+
+def _l(a: np.ndarray) -> list[float]:
+    return [float(x) for x in np.asarray(a).ravel()]
+
+
+def anatomy_report(a) -> dict:
+    """JSON-ready summary of an anatomy (the ``anatomy --json`` schema)."""
+    from . import __version__
+
+    reg, g = a.registration, a.glenoid
+    return {
+        "version": __version__,
+        "anatomy": a.identifier,
+        "head_center_m": _l(a.head_center_m),
+        "head_radius_m": a.head_radius_m,
+        "humerus_length_m": reg.humerus_length_m,
+        "registration": {
+            "humerus_rms_m": reg.humerus_rms_m, "scapula_rms_m": reg.scapula_rms_m, "scale": reg.scale,
+            "humerus_axis_tilt_rad": reg.humerus_axis_tilt_rad,
+            "points": [{"id": r.id, "kind": r.kind, "body": r.body, "distance_m": r.distance_m}
+                       for r in reg.residuals],
+        },
+        "glenoid": {
+            "center_m": _l(g.center_m), "normal": _l(g.normal), "superior": _l(g.superior),
+            "anterior": _l(g.anterior), "height_m": g.height_m, "width_m": g.width_m,
+            "bone_center_m": _l(g.bone_center_m), "mesh_center_m": _l(g.mesh_center_m),
+            "mesh_offset_m": g.mesh_offset_m, "clearance_m": g.clearance_m,
+            "version_rad": g.version_rad, "inclination_rad": g.inclination_rad,
+            "rim_outline_m": [_l(p) for p in g.rim_outline_m],
+        },
+        "muscles": [
+            {"id": m.id, "name": m.name, "muscle": m.muscle, "group": m.group, "pcsa_m2": m.pcsa_m2,
+             "fmax_N": m.fmax_N, "origin_m": _l(m.p_J_origin), "insertion_m": _l(m.p_H_insertion),
+             "origin_body": m.origin_body, "insertion_body": m.insertion_body,
+             "snap_distance_m": m.snap_distance_m, "origin_snap_m": m.origin_snap_m,
+             "insertion_snap_m": m.insertion_snap_m, "initial_direction": _l(m.initial_direction)}
+            for m in a.muscles
+        ],
+    }
+
+
+def _print_anatomy(rep: dict) -> None:
+    reg, g = rep["registration"], rep["glenoid"]
+    print(f"anatomy {rep['anatomy']} (shoulder_drake {rep['version']})")
+    print(f"head centre (J) {np.round(np.array(rep['head_center_m']) * 1e3, 2).tolist()} mm, "
+          f"radius {rep['head_radius_m'] * 1e3:.2f} mm; humerus length {rep['humerus_length_m'] * 1e3:.1f} mm")
+    print(f"registration: scale {reg['scale']:.4f}, humerus RMS {reg['humerus_rms_m'] * 1e3:.2f} mm, "
+          f"scapula RMS {reg['scapula_rms_m'] * 1e3:.2f} mm, long-axis tilt "
+          f"{np.degrees(reg['humerus_axis_tilt_rad']):.2f} deg")
+    print(f"glenoid: height {g['height_m'] * 1e3:.1f} mm, width {g['width_m'] * 1e3:.1f} mm, normal "
+          f"{np.round(g['normal'], 3).tolist()}, version {np.degrees(g['version_rad']):+.1f} deg, inclination "
+          f"{np.degrees(g['inclination_rad']):+.1f} deg; bony glenoid {g['mesh_offset_m'] * 1e3:.1f} mm from the "
+          f"head centre, articular centre {np.round(np.array(g['center_m']) * 1e3, 1).tolist()} mm")
+    print()
+    print(f"{'id':6} {'group':12} {'PCSA mm2':>8} {'Fmax N':>7}  {'insertion (H) mm':>22} {'on':8} "
+          f"{'origin (J) mm':>24} {'on':9} {'snap mm':>7}")
+    for m in rep["muscles"]:
+        ins = " ".join(f"{v * 1e3:7.1f}" for v in m["insertion_m"])
+        org = " ".join(f"{v * 1e3:7.1f}" for v in m["origin_m"])
+        print(f"{m['id']:6} {m['group']:12} {m['pcsa_m2'] * 1e6:8.0f} {m['fmax_N']:7.0f}  {ins} "
+              f"{m['insertion_body']:8} {org} {m['origin_body']:9} {m['snap_distance_m'] * 1e3:7.2f}")
+    print()
+    print("registration residuals (table point to bone surface, before snapping):")
+    for r in reg["points"]:
+        print(f"  {r['id']:6} {r['kind']:9} {r['body']:8} {r['distance_m'] * 1e3:6.2f} mm")
+
+
+def cmd_anatomy(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    rep = anatomy_report(_anatomy(args))
+    rep["wall_time_s"] = time.perf_counter() - t0
+    if args.json:
+        json.dump(rep, sys.stdout, indent=1)
+        print()
+    else:
+        _print_anatomy(rep)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="shoulder-drake", description="Glenohumeral joint biomechanics on Drake.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("anatomy", help="print the anatomy: muscles, head sphere, registration, glenoid")
+    _add_anatomy_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_anatomy)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ShoulderDrakeError as exc:
+        print(f"shoulder-drake {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,251 @@
+"""Registration, head sphere, glenoid, wrapping regions and subject-specific input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+import shoulder_drake as sd
+from shoulder_drake.anatomy.bones import REGION_ACROMION, REGION_CORACOID, REGION_WRAP, loop_subdivide
+from shoulder_drake.anatomy.model import default_mesh_path
+from shoulder_drake.anatomy.registration import fit_sphere
+
+
+def test_sphere_fit_recovers_known_sphere():
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(60, 3))
+    d = d[d[:, 2] > 0]  # a cap, as on the humeral head
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    c, r = np.array([0.01, -0.02, 0.005]), 0.024
+    fit = fit_sphere(c + r * d + rng.normal(scale=1e-5, size=d.shape))
+    assert np.allclose(fit.center, c, atol=5e-5)
+    assert fit.radius == pytest.approx(r, abs=5e-5)
+
+
+def test_head_sphere_and_joint_centre(anatomy):
+    assert np.allclose(anatomy.head_center_m, 0.0)
+    assert 0.020 < anatomy.head_radius_m < 0.026  # thesis: 24 mm; adult range
+    # The articular vertices lie on the sphere about J's origin.
+    v = anatomy.humerus.vertices
+    r = np.linalg.norm(v, axis=1)
+    near = np.abs(r - anatomy.head_radius_m) < 1.5e-3
+    assert near.sum() >= 40
+
+
+def test_registration_targets(anatomy):
+    reg = anatomy.registration
+    assert reg.humerus_rms_m <= 2e-3
+    assert reg.scapula_rms_m <= 7e-3
+    assert 0.8 < reg.scale < 1.2
+    assert len(reg.residuals) == 24 + 20
+    rms = np.sqrt(np.mean([r.distance_m ** 2 for r in reg.residuals if r.body == "humerus"]))
+    assert rms == pytest.approx(reg.humerus_rms_m)
+
+
+def test_rest_shaft_along_minus_z(anatomy):
+    assert anatomy.registration.humerus_axis_tilt_rad < np.radians(1.5)
+    v = anatomy.humerus.vertices
+    assert v[:, 2].min() < -0.28  # the distal humerus hangs below the head
+    assert np.all(np.abs(v[v[:, 2] < -0.25][:, :2].mean(0)) < 0.02)
+
+
+def test_snapped_attachments_lie_on_their_bones(anatomy):
+    for m in anatomy.muscles:
+        if m.insertion_body == "humerus":
+            _, d, _ = anatomy.humerus.closest(m.p_H_insertion[None])
+            assert d[0] < 1e-9
+            assert np.linalg.norm(m.p_H_insertion - m.p_H_insertion_table) == pytest.approx(m.insertion_snap_m)
+        if m.origin_body == "scapula":
+            _, d, _ = anatomy.scapula.closest(m.p_J_origin[None])
+            assert d[0] < 1e-9
+            assert np.linalg.norm(m.p_J_origin - m.p_J_origin_table) == pytest.approx(m.origin_snap_m)
+        if m.origin_body in ("thorax", "clavicle"):
+            assert m.origin_snap_m == 0.0
+            assert np.allclose(m.p_J_origin, m.p_J_origin_table)
+
+
+def test_attachments_land_on_the_right_landmarks(anatomy):
+    sc = anatomy.scapula
+    region = {m.id: int(sc.face_region[sc.closest(m.p_J_origin[None])[2][0]])
+              for m in anatomy.muscles if m.origin_body == "scapula"}
+    for mid in ("DEL2", "DEL3", "DEL4"):
+        assert region[mid] == REGION_ACROMION, mid
+    for mid in ("COR", "BICS"):
+        assert region[mid] == REGION_CORACOID, mid
+    for mid in ("SSP1", "SSP2", "ISP1", "ISP2", "ISP3", "SSC1", "SSC2", "SSC3", "TMAJ", "BICL", "TRI"):
+        assert region[mid] == REGION_WRAP, mid
+    # Rotator cuff insertions are proximal (tuberosities); deltoid on the deltoid tuberosity.
+    for m in anatomy.muscles:
+        if m.is_rotator_cuff:
+            assert np.linalg.norm(m.p_H_insertion) < 0.035
+        if m.muscle == "deltoid":
+            assert -0.14 < m.p_H_insertion[2] < -0.10
+    # Supraspinatus and infraspinatus fossae: posterior of the scapular plane, medial.
+    for mid in ("SSP1", "ISP2"):
+        o = anatomy.muscle(mid).p_J_origin
+        assert o[0] < -0.05 and o[1] < -0.015
+
+
+def test_glenoid_frame(anatomy):
+    g = anatomy.glenoid
+    R = g.R_JG
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    assert g.normal[0] > 0.8  # faces laterally, towards the head
+    assert g.superior[2] > 0.9 and g.anterior[1] > 0.8
+    assert np.allclose(g.center_m, -anatomy.head_radius_m * g.normal)
+    assert np.linalg.norm(g.bone_center_m) == pytest.approx(anatomy.head_radius_m + 1.3e-3)
+    assert 0.028 < g.height_m < 0.040 and 0.020 < g.width_m < 0.032
+    assert g.height_m > g.width_m  # pear shape: taller than wide
+    # The outline lies in the plane through the bone centre normal to n and surrounds the centre.
+    assert np.allclose((g.rim_outline_m - g.bone_center_m) @ g.normal, 0.0, atol=1e-12)
+    uv = g.outline_2d()
+    assert uv[:, 0].min() < -0.01 < 0.01 < uv[:, 0].max()
+    assert 0.025 < g.mesh_offset_m < 0.04  # the bony glenoid of this mesh, ~30 mm away
+
+
+def test_excluded_regions_are_outside_for_wrapping(anatomy):
+    sc = anatomy.scapula
+    for region in (REGION_ACROMION, REGION_CORACOID):
+        faces = sc.refined_faces[sc.face_region == region]
+        tri = sc.refined_vertices[faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        inner = tri.mean(1) - 3e-4 * n  # just under the surface
+        sel = sc.winding_number(inner) > 0.5
+        assert sel.mean() > 0.5
+        assert not sc.contains(inner[sel]).any()
+        assert sc.contains(inner[sel], wrapping_only=False).mean() > 0.95
+
+
+def test_inside_outside(anatomy):
+    hu = anatomy.humerus
+    inside = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.15], [0.005, 0.0, -0.01]])
+    outside = np.array([[0.1, 0.0, 0.0], [0.0, 0.05, -0.15], [0.0, 0.0, 0.05]])
+    assert hu.contains(inside).all()
+    assert not hu.contains(outside).any()
+    sd_in = hu.signed_distance(inside)
+    assert (sd_in < 0).all()
+    assert hu.signed_distance(np.array([[0.0, 0.0, anatomy.head_radius_m + 0.01]]))[0] > 0.008
+
+
+def test_refined_surface_is_close_and_smooth(anatomy):
+    import igl
+
+    for bone in (anatomy.humerus, anatomy.scapula):
+        d2, _, _ = igl.point_mesh_squared_distance(bone.refined_vertices, bone.vertices, bone.faces)
+        assert np.sqrt(d2).max() < 3e-3
+        assert len(bone.refined_faces) == 16 * len(bone.faces)
+
+
+def test_loop_subdivision_analytic():
+    s = trimesh.creation.icosphere(2, radius=1.0)
+    v, f = loop_subdivide(s.vertices, s.faces, 2)
+    r = np.linalg.norm(v, axis=1)
+    assert len(f) == 16 * len(s.faces)
+    assert r.max() <= 1.0 + 1e-12 and r.min() > 0.97  # Loop's limit surface lies inside the control mesh
+    # A flat patch with a boundary stays flat and its boundary stays in place.
+    grid = trimesh.creation.box().subdivide()
+    planar = np.c_[np.random.default_rng(0).uniform(size=(40, 2)), np.zeros(40)]
+    tri = trimesh.Trimesh(planar, trimesh.triangles.Delaunay if False else _delaunay(planar[:, :2]))
+    v2, _ = loop_subdivide(tri.vertices, tri.faces, 1)
+    assert np.allclose(v2[:, 2], 0.0)
+    del grid
+
+
+def _delaunay(p2):
+    from scipy.spatial import Delaunay
+
+    return Delaunay(p2).simplices
+
+
+def test_loop_subdivision_tolerates_non_manifold_edges():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1.0]])
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])  # edge (0,1) shared by three faces
+    v2, f2 = loop_subdivide(v, f, 2)
+    assert np.all(np.isfinite(v2)) and len(f2) == 48
+    assert np.abs(v2).max() <= 1.0 + 1e-12
+
+
+# -- input errors -------------------------------------------------------------
+
+def test_missing_mesh_names_argument(tmp_path):
+    with pytest.raises(sd.InputError, match="humerus_mesh"):
+        sd.load_anatomy(humerus_mesh=tmp_path / "nope.stl")
+
+
+def test_degenerate_mesh(tmp_path):
+    p = tmp_path / "tiny.stl"
+    trimesh.Trimesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 2]]).export(p)
+    with pytest.raises(sd.InputError, match="scapula_mesh.*degenerate"):
+        sd.load_anatomy(scapula_mesh=p)
+
+
+def test_mesh_in_millimetres_is_rejected(tmp_path):
+    m = trimesh.load(default_mesh_path("humerus"))
+    m.apply_scale(1000.0)
+    p = tmp_path / "humerus_mm.stl"
+    m.export(p)
+    with pytest.raises(sd.InputError, match="metres"):
+        sd.load_anatomy(humerus_mesh=p)
+
+
+def test_bad_axes_matrix():
+    with pytest.raises(sd.InputError, match="R_J_mesh"):
+        sd.load_anatomy(R_J_mesh=np.diag([1.0, 1.0, -1.0]))
+
+
+# -- subject-specific input ---------------------------------------------------
+
+def test_subject_specific_meshes_in_other_axes_give_the_same_model(tmp_path, anatomy):
+    """Meshes rotated and shifted into another frame, with that frame declared, register identically."""
+    from scipy.spatial.transform import Rotation
+
+    from shoulder_drake.anatomy.registration import DEFAULT_SCAPULA_JOINT_CENTER, R_J_OPENSIM
+
+    Q = Rotation.from_euler("xyz", [20, -35, 50], degrees=True).as_matrix()
+    t = np.array([0.05, -0.02, 0.1])
+    paths = {}
+    for bone in ("humerus", "scapula"):
+        m = trimesh.load(default_mesh_path(bone))
+        m.vertices = m.vertices @ Q.T + t
+        paths[bone] = tmp_path / f"{bone}.stl"
+        m.export(paths[bone])
+    # New mesh coordinates p' = Q p + t, so J axes: R_J_OPENSIM Q^T; joint centre moves too.
+    # The humerus mesh origin moved by t, which the head-sphere fit finds on its own.
+    a2 = sd.load_anatomy(paths["humerus"], paths["scapula"], R_J_mesh=R_J_OPENSIM @ Q.T,
+                         scapula_joint_center=Q @ DEFAULT_SCAPULA_JOINT_CENTER + t)
+    assert a2.identifier.startswith("custom@")
+    assert a2.registration.humerus_rms_m == pytest.approx(anatomy.registration.humerus_rms_m, abs=2e-5)
+    assert a2.registration.scapula_rms_m == pytest.approx(anatomy.registration.scapula_rms_m, abs=2e-5)
+    for m1, m2 in zip(anatomy.muscles, a2.muscles):
+        assert np.allclose(m1.p_J_origin, m2.p_J_origin, atol=5e-5), m1.id
+        assert np.allclose(m1.p_H_insertion, m2.p_H_insertion, atol=5e-5), m1.id
+
+
+def test_subject_specific_muscle_table(tmp_path, anatomy):
+    import csv
+
+    from shoulder_drake.anatomy.muscles import default_muscle_table_path
+
+    with default_muscle_table_path().open() as fh:
+        r = csv.DictReader(fh)
+        rows, cols = [row for row in r if row["id"].startswith(("SSP", "DEL"))], r.fieldnames
+    for row in rows:
+        row["pcsa_mm2"] = str(2 * float(row["pcsa_mm2"]))
+    p = tmp_path / "mine.csv"
+    with p.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    a = sd.load_anatomy(muscle_table=p)
+    assert a.muscle_ids == tuple(row["id"] for row in rows)
+    assert a.muscle("DEL1").fmax_N == pytest.approx(2 * anatomy.muscle("DEL1").fmax_N)
+
+
+def test_arrays_are_read_only(anatomy):
+    with pytest.raises(ValueError):
+        anatomy.muscles[0].p_J_origin[0] = 1.0
+    with pytest.raises(ValueError):
+        anatomy.scapula.refined_vertices[0, 0] = 1.0

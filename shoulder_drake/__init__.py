@@ -11,6 +11,7 @@ from .anatomy import (
     read_muscle_table, rhythm_rotation, thorax_to_joint,
 )
 from .errors import InputError, ModelError, ShoulderDrakeError, SolverError
+from .wrapping import MusclePath, MusclePaths, WrapOptions, moment_arm_identity, wrap, wrap_many
 
 __version__ = "0.1.0"
 
@@ -18,4 +19,5 @@ __all__ = [
     "__version__", "Anatomy", "BoneMesh", "Glenoid", "MotionAxes", "MuscleSegment", "Pose", "Registration",
     "load_anatomy", "read_muscle_table", "rhythm_rotation", "thorax_to_joint",
     "ShoulderDrakeError", "InputError", "ModelError", "SolverError",
+    "MusclePath", "MusclePaths", "WrapOptions", "wrap", "wrap_many", "moment_arm_identity",
 ]

@@ -107,9 +107,11 @@ def test_glenoid_frame(anatomy):
 
 def test_excluded_regions_are_outside_for_wrapping(anatomy):
     sc = anatomy.scapula
-    for region in (REGION_ACROMION, REGION_CORACOID):
+    assert [r.name for r in sc.exclusions] == ["acromion", "coracoid"]
+    for region, volume in zip((REGION_ACROMION, REGION_CORACOID), sc.exclusions):
         faces = sc.refined_faces[sc.face_region == region]
         tri = sc.refined_vertices[faces]
+        tri = tri[volume.signed_distance(tri.mean(1)) < -1e-3]  # well inside the excluded volume
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         n /= np.linalg.norm(n, axis=1)[:, None]
         inner = tri.mean(1) - 3e-4 * n  # just under the surface
@@ -117,6 +119,8 @@ def test_excluded_regions_are_outside_for_wrapping(anatomy):
         assert sel.mean() > 0.5
         assert not sc.contains(inner[sel]).any()
         assert sc.contains(inner[sel], wrapping_only=False).mean() > 0.95
+        assert (sc.signed_distance(inner[sel]) > 0).all()
+        assert (sc.signed_distance(inner[sel], wrapping_only=False) < 0).mean() > 0.95
 
 
 def test_inside_outside(anatomy):

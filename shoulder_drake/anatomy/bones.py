@@ -175,6 +175,8 @@ class BoneMesh:
     refined_faces : (F, 3) int
     face_region : (F,) int8
         Region code of each refined face (:data:`REGION_NAMES`).
+    exclusions : tuple of HalfSpaceRegion
+        Volumes (body frame) that are not part of the wrapping body.
     source : str
         File the mesh came from; ``sha256`` its content hash.
     """
@@ -187,6 +189,7 @@ class BoneMesh:
     face_region: np.ndarray
     source: str
     sha256: str
+    exclusions: tuple = ()
 
     @classmethod
     def build(cls, name: str, vertices: np.ndarray, faces: np.ndarray, source: str, sha256: str,
@@ -197,13 +200,13 @@ class BoneMesh:
         return cls(name, _frozen(v), _frozen(f), _frozen(np.asarray(rv, float)),
                    _frozen(np.asarray(rf, np.int64)), _frozen(np.zeros(len(rf), np.int8)), source, sha256)
 
-    def with_regions(self, face_region: np.ndarray) -> "BoneMesh":
-        """Copy with new face region codes, (F,) int."""
+    def with_regions(self, face_region: np.ndarray, exclusions: tuple = ()) -> "BoneMesh":
+        """Copy with face region codes (F,) int and the excluded volumes they came from."""
         r = np.asarray(face_region, dtype=np.int8)
         if r.shape != (len(self.refined_faces),):
             raise InputError(f"face_region must have shape ({len(self.refined_faces)},), given {r.shape}.")
         return BoneMesh(self.name, self.vertices, self.faces, self.refined_vertices, self.refined_faces,
-                        _frozen(r), self.source, self.sha256)
+                        _frozen(r), self.source, self.sha256, tuple(exclusions))
 
     # -- queries -----------------------------------------------------------
     @property
@@ -243,20 +246,30 @@ class BoneMesh:
     def contains(self, points: np.ndarray, *, wrapping_only: bool = True) -> np.ndarray:
         """(n,) bool: is each point inside the bone?
 
-        With ``wrapping_only`` a point whose nearest surface face is in an
-        excluded region (acromion, coracoid) counts as outside, so wrapping
-        paths may cross those processes.
+        With ``wrapping_only`` a point inside an excluded volume (acromion,
+        coracoid) counts as outside, so wrapping paths may cross those
+        processes.
         """
         inside = self.winding_number(points) > 0.5
-        if wrapping_only and np.any(self.face_region != REGION_WRAP):
-            _, _, face = self.closest(points)
-            inside &= self.face_region[face] == REGION_WRAP
+        if wrapping_only:
+            for region in self.exclusions:
+                inside &= ~region.contains(points)
         return inside
 
     def signed_distance(self, points: np.ndarray, *, wrapping_only: bool = True) -> np.ndarray:
-        """(n,) signed distance to the refined surface, m; negative inside."""
+        """(n,) signed distance to the surface, m; negative inside.
+
+        With ``wrapping_only`` this is the CSG difference bone minus the
+        excluded volumes with rounded cut edges (:func:`~.regions.csg_difference`),
+        the surface the wrapper uses.
+        """
+        from .regions import csg_difference, regions_signed_distance
+
         _, d, _ = self.closest(points)
-        return np.where(self.contains(points, wrapping_only=wrapping_only), -d, d)
+        phi = np.where(self.winding_number(points) > 0.5, -d, d)
+        if wrapping_only and self.exclusions:
+            phi = csg_difference(phi, regions_signed_distance(self.exclusions, points))
+        return phi
 
 
 __all__ = ["BoneMesh", "load_mesh", "file_sha256", "REGION_NAMES", "REGION_WRAP", "REGION_ACROMION",

@@ -34,6 +34,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..errors import ModelError
 from .bones import REGION_ACROMION, REGION_CORACOID, REGION_WRAP, BoneMesh
+from .regions import HalfSpaceRegion
 
 #: Glenoid cartilage thickness at the centre = clearance to the head (Yeh et al. 1998, thesis §5.2), m.
 GLENOID_CARTILAGE_CLEARANCE_M = 1.3e-3
@@ -169,11 +170,11 @@ def detect_glenoid(scapula: BoneMesh, head_radius: float,
         mesh_offset_m=float(np.linalg.norm(mesh_center)), clearance_m=float(clearance), face_mask=ro(mask))
 
 
-def label_scapula_regions(scapula: BoneMesh, glenoid: Glenoid) -> np.ndarray:
-    """Region code (F,) int8 of each refined scapula face: acromion, coracoid or wrapping.
+def excluded_regions(glenoid: Glenoid) -> tuple[HalfSpaceRegion, HalfSpaceRegion]:
+    """The acromion and coracoid as half-space regions in J.
 
     Rules, in the glenoid frame about the measured bony glenoid centre
-    (u = along n, i.e. lateral; v = along s, superior; w = along a, anterior):
+    (u along n, i.e. lateral; v along s, superior; w along a, anterior):
 
     * acromion: above the superior glenoid rim (v > h/2 + 4 mm), lateral of
       the spinoglenoid notch (u > -12 mm) and posterior (w < -5 mm: this
@@ -183,15 +184,33 @@ def label_scapula_regions(scapula: BoneMesh, glenoid: Glenoid) -> np.ndarray:
 
     ``analysis/fig_anatomy.py`` draws the result for checking.
     """
-    V, F = scapula.refined_vertices, scapula.refined_faces
-    d = V[F].mean(1) - glenoid.mesh_center_m
-    u, v, w = d @ glenoid.normal, d @ glenoid.superior, d @ glenoid.anterior
+    c, n, s, a = glenoid.mesh_center_m, glenoid.normal, glenoid.superior, glenoid.anterior
     h = glenoid.height_m
-    region = np.full(len(F), REGION_WRAP, dtype=np.int8)
-    region[(v > h / 2 + 0.004) & (u > -0.012) & (w < -0.005)] = REGION_ACROMION
-    region[(w > 0.006) & (v > 0.0) & (u > -0.045)] = REGION_CORACOID
-    region[glenoid.face_mask] = REGION_WRAP
-    return region
+
+    def region(name: str, rows: list[tuple[np.ndarray, float]]) -> HalfSpaceRegion:
+        # Each row (k, t) means k . (p - c) >= t, i.e. (-k) . p <= -t - k . c.
+        N = np.array([-k for k, _ in rows])
+        d = np.array([-(t + float(k @ c)) for k, t in rows])
+        return HalfSpaceRegion(name, _readonly(N), _readonly(d))
+
+    acromion = region("acromion", [(s, h / 2 + 0.004), (n, -0.012), (-a, 0.005)])
+    coracoid = region("coracoid", [(a, 0.006), (s, 0.0), (n, -0.045)])
+    return acromion, coracoid
+
+
+def label_scapula_regions(scapula: BoneMesh, glenoid: Glenoid) -> tuple[np.ndarray, tuple[HalfSpaceRegion, ...]]:
+    """Region code (F,) int8 of each refined scapula face, and the regions themselves.
+
+    A face belongs to a region when its centroid does; the glenoid fossa is
+    always a wrapping surface.
+    """
+    regions = excluded_regions(glenoid)
+    cen = scapula.refined_vertices[scapula.refined_faces].mean(1)
+    code = np.full(len(cen), REGION_WRAP, dtype=np.int8)
+    code[regions[0].contains(cen)] = REGION_ACROMION
+    code[regions[1].contains(cen)] = REGION_CORACOID
+    code[glenoid.face_mask] = REGION_WRAP
+    return code, regions
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -200,4 +219,4 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-__all__ = ["Glenoid", "detect_glenoid", "label_scapula_regions", "GLENOID_CARTILAGE_CLEARANCE_M"]
+__all__ = ["Glenoid", "detect_glenoid", "label_scapula_regions", "excluded_regions", "GLENOID_CARTILAGE_CLEARANCE_M"]

@@ -176,7 +176,7 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
     tilt = float(np.arctan2(np.hypot(elbow[0], elbow[1]), -elbow[2]))
 
     glenoid = detect_glenoid(scapula, head.radius)
-    scapula = scapula.with_regions(label_scapula_regions(scapula, glenoid))
+    scapula = scapula.with_regions(*label_scapula_regions(scapula, glenoid))
 
     # 5. Snap attachments onto their bones.
     length = scale * humerus_length

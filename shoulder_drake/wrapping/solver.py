@@ -1,0 +1,256 @@
+"""Batched discretised-string solver: shortest paths around signed distance fields.
+
+Every muscle segment is a string of interior nodes x_1..x_n between fixed
+end points x_0 (insertion) and x_{n+1} (origin).  The solver minimises
+
+    E = sum_i |x_{i+1} - x_i|^2          subject to  phi_b(x_i) >= 0
+
+for every wrapping body b.  Minimising the sum of squares (not the length)
+makes the problem well posed: at the optimum the nodes are equally spaced
+along the shortest path and free nodes are collinear.  (Minimising the plain
+length lets nodes bunch and chords cut through the bone.)
+
+One sequential-QP iteration linearises the constraints, phi + g . d >= 0,
+and solves the QP for all segments at once with a primal-dual active-set
+loop whose equality constraints are enforced by a stiff quadratic penalty.
+All segments' nodes form one chain with breaks, so every linear system is a
+single symmetric banded solve (bandwidth 3 over 3 unknowns per node,
+LAPACK ``pbsv``), whatever the number of segments.  A per-segment trust
+radius bounds the step; nodes that end a step inside a body are projected
+back along the field gradient.  Stopping rule: the largest node step is
+below ``tol`` and no node is deeper than ``tol`` inside a body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+#: A body evaluator: points (m, 3) in J -> (phi (m,), gradient (m, 3) in J).
+BodyEval = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Numerical settings of the string solver (SI units).
+
+    tol_m : stop when the largest node step and the deepest penetration are below this.
+    max_iterations : SQP iterations before reporting "not converged".
+    trust_m : largest node displacement per iteration.
+    penalty : stiffness of the active constraints relative to the string (dimensionless).
+    active_margin_m : nodes closer than this to a body carry its linearised constraint.
+    """
+
+    tol_m: float = 2e-7
+    max_iterations: int = 300
+    trust_m: float = 4e-3
+    penalty: float = 1e6
+    active_margin_m: float = 1.5e-3
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Topology of the stacked strings.
+
+    counts : (K,) interior nodes per segment.
+    seg : (M,) segment of each node.
+    first, last : (M,) bool, node is first/last of its segment.
+    start : (K,) index of each segment's first node.
+    """
+
+    counts: np.ndarray
+    seg: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    start: np.ndarray
+
+    @classmethod
+    def from_counts(cls, counts: Sequence[int]) -> "Chain":
+        c = np.asarray(counts, dtype=np.int64)
+        start = np.r_[0, np.cumsum(c)[:-1]]
+        seg = np.repeat(np.arange(len(c)), c)
+        first = np.zeros(int(c.sum()), bool)
+        last = np.zeros(int(c.sum()), bool)
+        first[start] = True
+        last[start + c - 1] = True
+        return cls(c, seg, first, last, start)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.counts.sum())
+
+
+@dataclass
+class SolveResult:
+    """Raw solver output (internal): nodes (M, 3) in J, per-segment status."""
+
+    nodes: np.ndarray
+    phi: np.ndarray  # (M, n_bodies) signed distances at the solution
+    iterations: np.ndarray  # (K,) iterations until each segment stopped moving
+    converged: np.ndarray  # (K,) bool
+
+
+def _banded(first: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Upper banded storage (4, 3M) of blockdiag(D) - 2 (node links) for a chain.
+
+    ``D`` (M, 3, 3) holds the diagonal blocks (the 4 I of 2L plus penalties);
+    node j couples to node j - 1 with -2 I unless it starts a segment.
+    """
+    M = len(D)
+    ab = np.zeros((4, 3 * M))
+    ab[3, 0::3] = D[:, 0, 0]
+    ab[3, 1::3] = D[:, 1, 1]
+    ab[3, 2::3] = D[:, 2, 2]
+    ab[2, 1::3] = D[:, 0, 1]
+    ab[2, 2::3] = D[:, 1, 2]
+    ab[1, 2::3] = D[:, 0, 2]
+    link = np.flatnonzero(~first)
+    for d in range(3):
+        ab[0, 3 * link + d] = -2.0
+    return ab
+
+
+def solve_strings(
+    chain: Chain,
+    X0: np.ndarray,
+    A: np.ndarray,
+    B: np.ndarray,
+    bodies: Sequence[BodyEval],
+    settings: SolverSettings = SolverSettings(),
+    holes: Sequence[tuple[int, np.ndarray, float]] = (),
+) -> SolveResult:
+    """Relax all strings from the initial nodes ``X0`` (M, 3).
+
+    Parameters
+    ----------
+    chain : Chain
+    X0 : (M, 3) float, m, initial interior nodes in J.
+    A, B : (K, 3) float, m, insertion and origin of each segment in J.
+    bodies : sequence of evaluators, one per wrapping body.
+    settings : SolverSettings
+    holes : sequence of (body, centres (K, 3) with NaN rows for none, radius m)
+        Per-segment balls cut out of a body (CSG difference, continuous):
+        used around attachments so the string can reach a point that a
+        thin edge would otherwise hide.
+
+    Returns
+    -------
+    SolveResult
+        Segments that converge early are frozen: later iterations only
+        work on the segments still moving.
+    """
+    X = np.array(X0, dtype=float)
+    K, M, nb = len(chain.counts), chain.n_nodes, len(bodies)
+    mu, tol = settings.penalty, settings.tol_m
+    iterations = np.zeros(K, np.int64)
+    converged = np.zeros(K, bool)
+    phi = np.empty((M, nb))
+    grad = np.empty((M, nb, 3))
+    eye4 = 4.0 * np.eye(3)
+    far_margin = settings.active_margin_m + settings.trust_m
+
+    def evaluate(rows: np.ndarray, moved: np.ndarray | None = None) -> None:
+        """Refresh phi at nodes ``rows``; with ``moved`` (their step lengths),
+        nodes that stay far from a body keep the 1-Lipschitz lower bound
+        phi - |step| instead of a field evaluation (most nodes of long,
+        free spans), so only nodes that may reach the active margin are
+        evaluated."""
+        for b, f in enumerate(bodies):
+            if moved is None:
+                r = rows
+            else:
+                bound = phi[rows, b] - moved
+                far = bound > far_margin
+                phi[rows[far], b] = bound[far]
+                r = rows[~far]
+            if len(r):
+                phi[r, b], grad[r, b] = f(X[r])
+        for b, centres, radius in holes:
+            C = centres[chain.seg[rows]]
+            has = ~np.isnan(C[:, 0])
+            if not has.any():
+                continue
+            r_ = rows[has]
+            d_vec = X[r_] - C[has]
+            dist = np.linalg.norm(d_vec, axis=1)
+            cut = radius - dist  # signed distance of the region outside the ball, negated
+            m = cut > phi[r_, b]
+            phi[r_[m], b] = cut[m]
+            grad[r_[m], b] = -d_vec[m] / np.maximum(dist[m], 1e-12)[:, None]
+
+    everything = np.arange(M)
+    evaluate(everything)
+    # Initial projection of penetrating nodes (cold starts begin inside bones).
+    for _ in range(50):
+        deep = phi < -tol
+        if not deep.any():
+            break
+        for b in range(nb):
+            m = deep[:, b]
+            g = grad[m, b]
+            X[m] -= (phi[m, b] / np.maximum((g * g).sum(1), 1e-12))[:, None] * g * 1.05
+        evaluate(np.flatnonzero(deep.any(axis=1)))
+    active = phi < 1e-9
+    prev_all = np.empty_like(X)
+    next_all = np.empty_like(X)
+    for it in range(settings.max_iterations):
+        moving = ~converged
+        if not moving.any():
+            break
+        rows = np.flatnonzero(moving[chain.seg])
+        first, last, seg = chain.first[rows], chain.last[rows], chain.seg[rows]
+        Xr = X[rows]
+        prev_all = np.empty_like(Xr)
+        next_all = np.empty_like(Xr)
+        prev_all[1:], next_all[:-1] = Xr[:-1], Xr[1:]
+        prev_all[first] = A[seg[first]]
+        next_all[last] = B[seg[last]]
+        rhs0 = -2.0 * (2.0 * Xr - prev_all - next_all)
+        ph, gr = phi[rows], grad[rows]
+        cand = ph < settings.active_margin_m
+        act = active[rows]
+        for _inner in range(12):
+            D = np.broadcast_to(eye4, (len(rows), 3, 3)).copy()
+            rhs = rhs0.copy()
+            for b in range(nb):
+                m = act[:, b]
+                n = gr[m, b]
+                D[m] += mu * n[:, :, None] * n[:, None, :]
+                rhs[m] -= mu * n * ph[m, b][:, None]
+            _, sol, info = _pbsv(_banded(first, D), rhs.reshape(-1, 1), lower=0, overwrite_ab=1, overwrite_b=1)
+            delta = sol.reshape(-1, 3)
+            lin = ph + np.einsum("mbk,mk->mb", gr, delta)  # predicted phi after the step
+            new_act = (act & (lin < 1e-12)) | (cand & ~act & (lin < -tol))
+            if np.array_equal(new_act, act):
+                break
+            act = new_act
+        active[rows] = act
+        # Per-segment trust radius.
+        step = np.linalg.norm(delta, axis=1)
+        seg_max = np.zeros(K)
+        np.maximum.at(seg_max, seg, step)
+        scale = np.minimum(1.0, settings.trust_m / np.maximum(seg_max, 1e-300))
+        delta *= scale[seg][:, None]
+        X[rows] += delta
+        evaluate(rows, np.linalg.norm(delta, axis=1))
+        # Project nodes that went inside back onto the surface (one Newton step per body).
+        inside = phi[rows] < -tol
+        if inside.any():
+            for b in range(nb):
+                m = rows[inside[:, b]]
+                g = grad[m, b]
+                X[m] -= (phi[m, b] / np.maximum((g * g).sum(1), 1e-12))[:, None] * g
+            evaluate(rows[inside.any(axis=1)])
+        depth = np.zeros(K)
+        np.maximum.at(depth, seg, np.maximum(0.0, -phi[rows].min(axis=1)))
+        iterations[moving] = it + 1
+        converged |= moving & (seg_max * scale < tol) & (depth < 10 * tol)
+    evaluate(everything)  # exact distances everywhere for the caller (contacts, clearance)
+    return SolveResult(X, phi.copy(), iterations, converged)
+
+
+from scipy.linalg.lapack import dpbsv as _pbsv  # noqa: E402  (LAPACK banded Cholesky solve)
+
+__all__ = ["Chain", "SolverSettings", "SolveResult", "solve_strings", "BodyEval"]

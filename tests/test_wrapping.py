@@ -1,0 +1,248 @@
+"""Wrapping: analytic strings, the moment-arm identity, penetration, smoothness, routes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+import shoulder_drake as sd
+from shoulder_drake.anatomy.bones import BoneMesh
+from shoulder_drake.wrapping import build_field, get_wrapper, string_path
+
+RADIUS = 0.024  # humeral-head size
+
+
+@pytest.fixture(scope="module")
+def sphere_field():
+    s = trimesh.creation.icosphere(4, radius=RADIUS)
+    return build_field(BoneMesh.build("sphere", s.vertices, s.faces, "analytic", "sphere", subdivisions=1),
+                       use_cache=False)
+
+
+@pytest.fixture(scope="module")
+def cylinder_field():
+    c = trimesh.creation.cylinder(radius=0.012, height=0.12, sections=256).subdivide_to_size(0.003)
+    return build_field(BoneMesh.build("cylinder", c.vertices, c.faces, "analytic", "cyl", subdivisions=0),
+                       use_cache=False)
+
+
+def _sphere_length(A, B, R=RADIUS):
+    a, b = np.linalg.norm(A), np.linalg.norm(B)
+    arc = np.arccos(A @ B / a / b) - np.arccos(R / a) - np.arccos(R / b)
+    return np.linalg.norm(B - A) if arc <= 0 else np.sqrt(a * a - R * R) + np.sqrt(b * b - R * R) + R * arc
+
+
+def _cylinder_length(A, B, r=0.012):
+    a, b = np.hypot(*A[:2]), np.hypot(*B[:2])
+    arc = np.arccos(A[:2] @ B[:2] / a / b) - np.arccos(r / a) - np.arccos(r / b)
+    lxy = np.linalg.norm(B[:2] - A[:2]) if arc <= 0 else np.sqrt(a * a - r * r) + np.sqrt(b * b - r * r) + r * arc
+    return np.hypot(lxy, B[2] - A[2])  # the cylinder is developable: the path unrolls to a line
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_string_over_sphere(sphere_field, seed):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=3)
+    A *= (RADIUS + 0.005 + 0.03 * rng.uniform()) / np.linalg.norm(A)
+    B = -A + 0.01 * rng.normal(size=3)
+    B *= (RADIUS + 0.01 + 0.05 * rng.uniform()) / np.linalg.norm(B)
+    via = np.cross(A, B)
+    pts, L, ok = string_path([sphere_field], A, B, n_nodes=48, via=0.05 * via / np.linalg.norm(via))
+    assert ok
+    assert abs(L - _sphere_length(A, B)) < 1e-4
+    assert np.linalg.norm(pts, axis=1).min() > RADIUS - 1e-4  # no node inside the ball
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_string_over_cylinder(cylinder_field, seed):
+    rng = np.random.default_rng(10 + seed)
+    th = rng.uniform(0, 2 * np.pi)
+    th2 = th + np.pi + rng.uniform(-0.6, 0.6)
+    A = np.r_[(0.016 + 0.02 * rng.uniform()) * np.array([np.cos(th), np.sin(th)]), rng.uniform(-0.03, 0.03)]
+    B = np.r_[(0.016 + 0.02 * rng.uniform()) * np.array([np.cos(th2), np.sin(th2)]), rng.uniform(-0.03, 0.03)]
+    mid = A[:2] / np.linalg.norm(A[:2]) + B[:2] / np.linalg.norm(B[:2])
+    via = np.r_[0.04 * mid / np.linalg.norm(mid), 0.0]  # the side of the shorter arc
+    pts, L, ok = string_path([cylinder_field], A, B, n_nodes=64, via=via)
+    assert ok
+    assert abs(L - _cylinder_length(A, B)) < 1e-4
+
+
+def test_missed_obstacle_is_straight(sphere_field):
+    A, B = np.array([0.05, 0.03, 0.0]), np.array([0.05, -0.03, 0.01])
+    pts, L, ok = string_path([sphere_field], A, B, n_nodes=20)
+    assert ok
+    assert L == pytest.approx(np.linalg.norm(B - A), rel=0, abs=1e-15)
+    assert np.abs(np.cross(pts - A, B - A)).max() < 1e-15
+
+
+def test_field_interpolates_and_differentiates(sphere_field):
+    f = sphere_field
+    rng = np.random.default_rng(3)
+    idx = rng.integers(2, np.array(f.shape) - 3, size=(100, 3))
+    phi, _ = f.evaluate(f.origin + idx * f.spacing)
+    assert np.allclose(phi, f.values[tuple(idx.T)], atol=1e-12)
+    q = rng.normal(size=(200, 3))
+    q *= (RADIUS + rng.uniform(-0.003, 0.003, size=(200, 1))) / np.linalg.norm(q, axis=1)[:, None]
+    phi, g = f.evaluate(q)
+    assert np.abs(phi - (np.linalg.norm(q, axis=1) - RADIUS)).max() < 1e-4
+    h = 1e-6
+    num = np.stack([(f.evaluate(q + h * e)[0] - f.evaluate(q - h * e)[0]) / (2 * h) for e in np.eye(3)], 1)
+    assert np.abs(num - g).max() < 1e-5
+
+
+# -- the muscle model ---------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def rest(anatomy):
+    return sd.wrap(anatomy, sd.Pose())
+
+
+def test_rest_paths_are_complete(anatomy, rest):
+    assert rest.ids == anatomy.muscle_ids and rest.converged
+    for p, m in zip(rest, anatomy.muscles):
+        assert np.allclose(p.points[0], m.p_H_insertion) and np.allclose(p.points[-1], m.p_J_origin)
+        assert np.isclose(np.linalg.norm(p.line_of_action), 1.0)
+        assert np.allclose(p.moment_arm_vector_m, np.cross(p.exit_point_m, p.line_of_action))
+        assert p.length_m >= np.linalg.norm(p.points[-1] - p.points[0]) - 1e-12
+        assert 0.04 < p.length_m < 0.35
+
+
+def _depth(anatomy, paths, exempt):
+    """Deepest path node inside either bone (exact meshes), outside the origin exemption balls."""
+    worst = 0.0
+    for mp in paths:
+        R = mp.pose.R_JH
+        for p, m in zip(mp, anatomy.muscles):
+            q = p.points[1:-1]
+            worst = max(worst, -anatomy.humerus.signed_distance(q @ R).min())
+            far = np.linalg.norm(q - m.p_J_origin, axis=1) > exempt
+            if far.any():
+                worst = max(worst, -anatomy.scapula.signed_distance(q[far]).min())
+    return worst
+
+
+def test_no_path_point_inside_a_bone(anatomy):
+    poses = [sd.Pose.from_degrees(0, e, 0) for e in (0, 30, 60, 90, 120)] + \
+        [sd.Pose.from_degrees(0, 0, g) for g in (-60, 60)] + [sd.Pose.from_degrees(60, 60, 20)]
+    res = [sd.wrap(anatomy, p) for p in poses]
+    exempt = sd.WrapOptions().origin_clearance_m + 1e-4
+    assert _depth(anatomy, res, exempt) < 1e-4
+
+
+def test_wrap_many_matches_wrap_and_is_process_independent(anatomy):
+    poses = [sd.Pose.from_degrees(0, e, 0) for e in np.linspace(0, 60, 31)]
+    one = sd.wrap_many(anatomy, poses, processes=1, progress=False)
+    two = sd.wrap_many(anatomy, poses, processes=2, progress=False)
+    for a, b in zip(one, two):
+        assert np.array_equal(a.lengths_m, b.lengths_m)
+        assert np.array_equal(a.moment_arms_m, b.moment_arms_m)
+    direct = sd.wrap(anatomy, poses[10])
+    assert np.allclose(direct.lengths_m, one[10].lengths_m, atol=5e-5)
+    again = sd.wrap_many(anatomy, poses, processes=1, progress=False)
+    assert all(np.array_equal(a.lengths_m, b.lengths_m) for a, b in zip(one, again))
+
+
+@pytest.mark.parametrize("axis,poses", [
+    ("elevation", [sd.Pose.from_degrees(0, e, 0) for e in range(0, 121, 20)]),
+    ("axial_rotation", [sd.Pose.from_degrees(0, 0, g) for g in range(-60, 61, 20)]),
+])
+def test_moment_arm_equals_minus_dL_dtheta(anatomy, axis, poses):
+    check = sd.moment_arm_identity(anatomy, poses, axis=axis, step_rad=np.radians(0.2))
+    err, mid, pose = check.worst()
+    assert err < 1e-3, f"worst {err * 1e3:.2f} mm for {mid} at {pose.degrees}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("axis,poses", [
+    ("elevation", [sd.Pose.from_degrees(0, e, 0) for e in range(0, 121, 5)]),
+    ("axial_rotation", [sd.Pose.from_degrees(0, 0, g) for g in range(-60, 61, 5)]),
+    ("plane_of_elevation", [sd.Pose.from_degrees(0, e, 0) for e in range(10, 121, 10)]),
+])
+def test_moment_arm_identity_fine_grid(anatomy, axis, poses):
+    check = sd.moment_arm_identity(anatomy, poses, axis=axis, step_rad=np.radians(0.2))
+    err, mid, pose = check.worst()
+    assert err < 1e-3, f"worst {err * 1e3:.2f} mm for {mid} at {pose.degrees}"
+
+
+def _smoothness(anatomy, poses):
+    from scipy.spatial.transform import Rotation
+
+    res = sd.wrap_many(anatomy, poses, progress=False)
+    bad = []
+    for a, b in zip(res[:-1], res[1:]):
+        rv = Rotation.from_matrix(b.pose.R_JH @ a.pose.R_JH.T).as_rotvec()
+        for p, q in zip(a, b):
+            dL = abs(q.length_m - p.length_m)
+            dM = np.abs(q.moment_arms_m - p.moment_arms_m).max()
+            if q.route_event:
+                continue  # documented transition
+            assert dL <= 1e-3, (q.id, b.pose.degrees, dL)
+            # Virtual work: the length change is what the moment arms predict.
+            assert abs(q.length_m - p.length_m + 0.5 * (p.moment_arm_vector_m + q.moment_arm_vector_m) @ rv) < 5e-5
+            if dM > 2e-3:
+                bad.append((q.id, b.pose.degrees, dM))
+    return res, bad
+
+
+def test_smoothness_one_degree_steps(anatomy):
+    poses = [sd.Pose.from_degrees(0, e, 0) for e in range(0, 41)]
+    _, bad = _smoothness(anatomy, poses)
+    # Steep but continuous changes (verified by virtual work above) are allowed, rarely.
+    assert len(bad) <= 0.02 * 27 * 40, bad
+
+
+@pytest.mark.slow
+def test_smoothness_full_ranges(anatomy):
+    for poses in ([sd.Pose.from_degrees(0, e, 0) for e in range(0, 121)],
+                  [sd.Pose.from_degrees(0, 0, g) for g in range(-60, 61)]):
+        _, bad = _smoothness(anatomy, poses)
+        assert len(bad) <= 0.02 * 27 * len(poses), bad
+
+
+def test_published_roles_at_low_elevation(anatomy):
+    """T4 (Liu 1997, Kuechle 1997, Hik & Ackland 2019): signs of the main actions."""
+    p30 = sd.wrap(anatomy, sd.Pose.from_degrees(0, 30, 0))
+    elev = dict(zip(p30.ids, p30.moment_arms_m[:, 0]))
+    axial = dict(zip(p30.ids, p30.moment_arms_m[:, 2]))
+    assert elev["DEL3"] > 0.005 and elev["DEL2"] > 0.005  # middle deltoid abducts
+    assert elev["SSP1"] > 0.01 and elev["SSP2"] > 0.01  # supraspinatus abducts
+    assert elev["DEL5"] < 0 and elev["DEL6"] < 0  # posterior deltoid adducts at low elevation
+    for mid in ("TMAJ", "LAT1", "LAT2", "LAT3"):
+        assert elev[mid] < 0, mid
+    for mid in ("ISP1", "ISP2", "ISP3", "TMIN1", "TMIN2"):
+        assert axial[mid] < -0.005, mid  # external rotators
+    for mid in ("SSC1", "SSC2", "SSC3"):
+        assert axial[mid] > 0.005, mid  # internal rotators
+
+
+def test_bad_input(anatomy):
+    with pytest.raises(sd.InputError, match="pose"):
+        sd.wrap(anatomy, (0, 0, 0))
+    with pytest.raises(sd.InputError, match="XYZ"):
+        sd.wrap(anatomy, sd.Pose(), muscles=["XYZ"])
+    with pytest.raises(sd.InputError, match="at least one"):
+        sd.wrap(anatomy, sd.Pose(), muscles="")
+    with pytest.raises(sd.InputError, match="processes"):
+        sd.wrap_many(anatomy, [sd.Pose()], processes=0)
+
+
+def test_selection_gives_the_same_paths(anatomy, rest):
+    sub = sd.wrap(anatomy, sd.Pose(), muscles="DEL3,SSP1")
+    assert sub.ids == ("DEL3", "SSP1")
+    assert sub["SSP1"].length_m == pytest.approx(rest["SSP1"].length_m, abs=1e-9)
+
+
+def test_fields_are_cached_on_disk(anatomy, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    f1 = build_field(anatomy.humerus)
+    assert "preparing" in capsys.readouterr().err
+    files = list(tmp_path.glob("field_humerus_*.npz"))
+    assert len(files) == 1
+    f2 = build_field(anatomy.humerus)
+    assert "preparing" not in capsys.readouterr().err
+    assert np.array_equal(f1.values, f2.values) and f1.key == f2.key
+
+
+def test_wrapper_is_reused(anatomy):
+    assert get_wrapper(anatomy) is get_wrapper(anatomy)

@@ -120,6 +120,89 @@ def cmd_anatomy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_pose_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("pose (ISB angles of the humerus relative to the scapula)")
+    g.add_argument("--plane-deg", metavar="DEG", type=float, default=0.0,
+                   help="plane of elevation, deg (0 = scapular plane, + anterior)")
+    g.add_argument("--elevation-deg", metavar="DEG", type=float, default=0.0, help="elevation, deg")
+    g.add_argument("--axial-deg", metavar="DEG", type=float, default=0.0,
+                   help="axial rotation, deg (+ = internal)")
+
+
+def _pose(args: argparse.Namespace):
+    from .anatomy.frames import Pose
+
+    return Pose.from_degrees(args.plane_deg, args.elevation_deg, args.axial_deg)
+
+
+def paths_report(mp) -> dict:
+    """JSON-ready summary of MusclePaths (the ``paths --json`` schema)."""
+    return {
+        "anatomy": mp.anatomy_id,
+        "pose_deg": dict(zip(("plane_of_elevation", "elevation", "axial_rotation"), mp.pose.degrees)),
+        "segments": [
+            {"id": p.id, "length_m": p.length_m,
+             "moment_arm_m": dict(zip(("elevation", "plane_of_elevation", "axial_rotation"),
+                                      _l(p.moment_arms_m))),
+             "line_of_action": _l(p.line_of_action), "exit_point_m": _l(p.exit_point_m),
+             "contact_bodies": list(p.touches), "n_contact_nodes": len(p.contact_points),
+             "min_clearance_m": p.min_clearance_m, "status": p.status, "iterations": p.iterations}
+            for p in mp
+        ],
+        "warnings": list(mp.warnings),
+        "wall_time_s": mp.wall_time_s,
+    }
+
+
+def cmd_paths(args: argparse.Namespace) -> int:
+    from .wrapping import wrap
+
+    a = _anatomy(args)
+    pose = _pose(args)
+    t0 = time.perf_counter()
+    mp = wrap(a, pose, muscles=args.muscles)
+    rep = paths_report(mp)
+    rep["wall_time_s"] = time.perf_counter() - t0
+    if args.json:
+        json.dump(rep, sys.stdout, indent=1)
+        print()
+        return 0
+    print(f"muscle paths at plane {args.plane_deg:g} deg, elevation {args.elevation_deg:g} deg, axial "
+          f"{args.axial_deg:g} deg ({rep['anatomy']}); moment arms in mm on (elevation, plane, axial)")
+    print(f"{'id':6} {'length mm':>9} {'MA elev':>8} {'MA plane':>8} {'MA axial':>8}  {'line of action':>22}  "
+          f"{'touches':16} {'clear mm':>8} status")
+    for s in rep["segments"]:
+        ma = s["moment_arm_m"]
+        loa = " ".join(f"{v:+.3f}" for v in s["line_of_action"])
+        print(f"{s['id']:6} {s['length_m'] * 1e3:9.2f} {ma['elevation'] * 1e3:8.2f} "
+              f"{ma['plane_of_elevation'] * 1e3:8.2f} {ma['axial_rotation'] * 1e3:8.2f}  {loa:>22}  "
+              f"{','.join(s['contact_bodies']) or '-':16} {s['min_clearance_m'] * 1e3:8.3f} {s['status']}")
+    for wmsg in rep["warnings"]:
+        print(f"warning: {wmsg}")
+    print(f"wall time {rep['wall_time_s']:.3f} s")
+    return 0
+
+
+BENCHES = ("wrapping",)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.stage == "wrapping":
+        from .wrapping.bench import bench_wrapping
+
+        rep = bench_wrapping(n_poses=args.poses)
+    else:  # pragma: no cover - argparse restricts the choices
+        raise AssertionError(args.stage)
+    if args.json:
+        json.dump(rep, sys.stdout, indent=1)
+        print()
+    else:
+        print(f"bench {args.stage}:")
+        for k, v in rep.items():
+            print(f"  {k:36} {v:.4g}" if isinstance(v, float) else f"  {k:36} {v}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="shoulder-drake", description="Glenohumeral joint biomechanics on Drake.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -127,6 +210,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_anatomy_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_anatomy)
+
+    p = sub.add_parser("paths", help="wrapped muscle paths, lengths and moment arms at one pose")
+    _add_pose_args(p)
+    p.add_argument("--muscles", metavar="IDS", help="comma-separated segment ids (default all)")
+    _add_anatomy_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_paths)
+
+    p = sub.add_parser("bench", help="measure a stage's speed targets")
+    p.add_argument("stage", choices=BENCHES)
+    p.add_argument("--poses", type=int, default=100, metavar="N", help="poses in the sweep (wrapping)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_bench)
     return ap
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..anatomy.bones import BoneMesh
+from ..errors import ModelError
 from ..anatomy.regions import CUT_BLEND_M, HalfSpaceRegion, csg_difference, regions_signed_distance
 
 #: Bumped whenever the field construction changes, so old caches are ignored.
@@ -173,17 +174,34 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarray) -> np.ndarray:
+#: Largest fraction of samples (farther than 2 mm from the surface) whose
+#: winding number is ambiguous (0.25-0.75) before a mesh is refused.
+MAX_AMBIGUOUS_FRACTION = 0.01
+
+
+def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarray,
+            check: bool = False) -> np.ndarray:
     out = np.empty(len(pts))
     chunk = 200_000
+    ambiguous = 0
+    far = 0
     for s in range(0, len(pts), chunk):
         q = pts[s:s + chunk]
         _, d, _ = bone.closest(q)
-        inside = bone.winding_number(q) > 0.5
-        phi = np.where(inside, -d, d)
+        w = bone.winding_number(q)
+        phi = np.where(w > 0.5, -d, d)
+        if check:
+            away = d > 2e-3
+            far += int(away.sum())
+            ambiguous += int((away & (w > 0.25) & (w < 0.75)).sum())
         if regions:
             phi = csg_difference(phi, regions_signed_distance(regions, q))
         out[s:s + chunk] = phi
+    if check and far and ambiguous / far > MAX_AMBIGUOUS_FRACTION:
+        raise ModelError(
+            f"the {bone.name} mesh ({bone.source}) has holes large enough to make inside/outside "
+            f"unreliable: {100 * ambiguous / far:.1f} % of points 2 mm or more from its surface have an "
+            "ambiguous winding number (allowed 1 %). Close the holes or use a more complete mesh.")
     return out
 
 
@@ -209,7 +227,7 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
     c_shape = np.ceil((hi - lo) / _COARSE_M).astype(int) + 1
     c_axes = [lo[k] + _COARSE_M * np.arange(c_shape[k]) for k in range(3)]
     c_pts = np.stack(np.meshgrid(*c_axes, indexing="ij"), -1).reshape(-1, 3)
-    coarse = _sample(bone, regions, c_pts).reshape(c_shape)
+    coarse = _sample(bone, regions, c_pts, check=True).reshape(c_shape)
     _progress(f"  {bone.name}: coarse pass {c_pts.shape[0]} points, {time.perf_counter() - t0:.1f} s")
     idx = np.stack(np.meshgrid(*[np.arange(shape[k]) * spacing / _COARSE_M for k in range(3)], indexing="ij"))
     values = ndimage.map_coordinates(coarse, idx.reshape(3, -1), order=1, mode="nearest")

@@ -67,7 +67,7 @@ class WrapOptions:
     skin_m : nodes are kept this far outside the field's zero level, which
         absorbs the interpolation error of the fields (99th percentile
         0.05 mm on the humerus) so no node ends inside the exact mesh.
-    route_tol_m, route_ma_tol_m : thresholds of the route-change test (see ``_flag``).
+    route_tol_m, route_ma_rate_m : thresholds of the route-change test (see ``_flag``).
     solver : SolverSettings
     """
 
@@ -76,9 +76,9 @@ class WrapOptions:
     max_nodes: int = 120
     contact_tol_m: float = 2e-5
     continuation_step_rad: float = math.radians(3.0)
-    anchor_every: int = 25
+    anchor_every: int = 50
     route_tol_m: float = 0.05e-3
-    route_ma_tol_m: float = 0.15e-3
+    route_ma_rate_m: float = 0.5
     origin_clearance_m: float = 5e-3
     skin_m: float = 5e-5
     solver: SolverSettings = field(default_factory=SolverSettings)
@@ -148,12 +148,16 @@ class MusclePaths:
     anatomy_id : str
     paths : tuple of MusclePath (in the requested order)
     wall_time_s : float
+    warnings : tuple of str
+        Problems found at this pose, e.g. an attachment inside the other
+        bone (its path cannot be trusted), or paths that did not converge.
     """
 
     pose: Pose
     anatomy_id: str
     paths: tuple[MusclePath, ...]
     wall_time_s: float
+    warnings: tuple[str, ...] = ()
 
     @property
     def ids(self) -> tuple[str, ...]:
@@ -211,6 +215,7 @@ class Wrapper:
     def __init__(self, anatomy: Anatomy, options: WrapOptions | None = None, use_cache: bool = True):
         self.anatomy = anatomy
         self.options = options or WrapOptions()
+        self.use_cache = use_cache
         self.fields: tuple[DistanceField, DistanceField] = (
             build_field(anatomy.humerus, (), use_cache=use_cache),
             build_field(anatomy.scapula, anatomy.scapula.exclusions, use_cache=use_cache),
@@ -276,15 +281,45 @@ class Wrapper:
         res = solve_strings(chain, X0, A, B, self.bodies(R_JH), self.options.solver, holes)
         return chain, A, B, res
 
+    def _rest_cache_path(self):
+        import hashlib
+
+        from .distance import cache_dir
+
+        h = hashlib.sha256(repr((self.fields[0].key, self.fields[1].key, self.options)).encode())
+        for arr in (self.A_H, self.B_J, self.d_H, self.counts):
+            h.update(np.ascontiguousarray(arr).tobytes())
+        return cache_dir() / f"rest_routes_{h.hexdigest()[:24]}.npz"
+
     def rest_nodes(self, idx: list[int]) -> np.ndarray:
-        """Interior nodes at the rest pose (cold start along the initial directions), stacked."""
-        missing = [k for k in idx if self.ids[k] not in self._rest]
+        """Interior nodes at the rest pose (cold start along the initial directions), stacked.
+
+        The rest routes of all segments are solved once and cached on disk
+        beside the distance fields.
+        """
+        if not self._rest and self.use_cache:
+            path = self._rest_cache_path()
+            if path.is_file():
+                try:
+                    with np.load(path) as z:
+                        self._rest = {k: z[k] for k in z.files}
+                except (OSError, ValueError):
+                    self._rest = {}
+            if not self._rest:
+                self._solve_rest(list(range(len(self.ids))))
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+                np.savez(tmp, **self._rest)
+                os.replace(tmp, path)
+        self._solve_rest([k for k in idx if self.ids[k] not in self._rest])
+        return np.concatenate([self._rest[self.ids[k]] for k in idx])
+
+    def _solve_rest(self, missing: list[int]) -> None:
         if missing:
             X0 = np.concatenate([self._initial_curve(k, self.counts[k] + 2)[1:-1] for k in missing])
             chain, _, _, res = self._solve(missing, np.eye(3), X0)
             for j, k in enumerate(missing):
                 self._rest[self.ids[k]] = res.nodes[chain.start[j]:chain.start[j] + chain.counts[j]].copy()
-        return np.concatenate([self._rest[self.ids[k]] for k in idx])
 
     def _carry(self, idx: list[int], X: np.ndarray, R_from: np.ndarray, R_to: np.ndarray) -> np.ndarray:
         """Warm start: nodes up to the last humerus contact move with the humerus."""
@@ -434,6 +469,23 @@ def _exit_lines(humerus, items, samples: int = 17) -> list[tuple[np.ndarray, np.
     return out  # type: ignore[return-value]
 
 
+def _warnings(w: "Wrapper", idx: list[int], R_JH: np.ndarray, paths: list[MusclePath]) -> tuple[str, ...]:
+    """Attachments that lie inside the other bone, and unconverged paths."""
+    hum, sca = w.bodies(R_JH)
+    out = []
+    ins = w.A_H[idx] @ R_JH.T
+    org = w.B_J[idx]
+    d_ins_s, _ = sca(ins)
+    d_org_h, _ = hum(org)
+    for j, k in enumerate(idx):
+        if d_ins_s[j] < -1e-3:
+            out.append(f"{w.ids[k]}: insertion lies {-d_ins_s[j] * 1e3:.1f} mm inside the scapula at this pose")
+        if d_org_h[j] < -1e-3:
+            out.append(f"{w.ids[k]}: origin lies {-d_org_h[j] * 1e3:.1f} mm inside the humerus at this pose")
+    out += [f"{p.id}: path did not converge" for p in paths if not p.converged]
+    return tuple(out)
+
+
 def _flag(path: MusclePath, prev: MusclePath, o: WrapOptions, rotvec: np.ndarray) -> MusclePath:
     """Mark contact changes and route changes relative to the previous pose.
 
@@ -441,15 +493,19 @@ def _flag(path: MusclePath, prev: MusclePath, o: WrapOptions, rotvec: np.ndarray
     poses), so a length change the moment arms do not explain (above
     ``route_tol_m``) means the path jumped.  Two routes of almost equal
     length but different lines of action are caught by the moment arms
-    themselves: |(m2 - m1) . rotvec| above ``route_ma_tol_m`` is a change of
-    ~9 mm per degree, far steeper than any continuous wrapping change.
+    themselves: a continuous change gives |(m2 - m1) . rotvec| ~ |dm/dtheta|
+    dtheta^2, so a value above ``route_ma_rate_m * dtheta^2`` (0.5 m/rad is
+    8.7 mm per degree, far steeper than any continuous wrapping change seen)
+    means a jump.  Designed for steps of 1-2 deg.
     """
     event = ""
     if set(path.touches) != set(prev.touches):
         event = "contact_change"
     m1, m2 = prev.moment_arm_vector_m, path.moment_arm_vector_m
     predicted = -0.5 * (m1 + m2) @ rotvec
-    if abs(path.length_m - prev.length_m - predicted) > o.route_tol_m or abs((m2 - m1) @ rotvec) > o.route_ma_tol_m:
+    dtheta2 = float(rotvec @ rotvec)
+    if abs(path.length_m - prev.length_m - predicted) > o.route_tol_m or \
+            abs((m2 - m1) @ rotvec) > o.route_ma_rate_m * dtheta2:
         event = "route_change"
     if not event:
         return path
@@ -498,7 +554,8 @@ def wrap(anatomy: Anatomy, pose: Pose, muscles: Iterable[str] | None = None,
     R = pose.R_JH
     solved, iters = w.continuation(idx, R)
     paths = w.assemble(idx, pose, R, solved, iters)
-    return MusclePaths(pose, anatomy.identifier, tuple(paths), time.perf_counter() - t0)
+    return MusclePaths(pose, anatomy.identifier, tuple(paths), time.perf_counter() - t0,
+                       _warnings(w, idx, R, paths))
 
 
 def _sweep_block(args) -> list[MusclePaths]:
@@ -518,7 +575,8 @@ def _sweep_block(args) -> list[MusclePaths]:
                 solved = w._solve(idx, R, w._carry(idx, X, R_prev, R))
                 iters = solved[3].iterations
         paths = w.assemble(idx, pose, R, solved, iters, prev)
-        mp_ = MusclePaths(pose, w.anatomy.identifier, tuple(paths), time.perf_counter() - t0)
+        mp_ = MusclePaths(pose, w.anatomy.identifier, tuple(paths), time.perf_counter() - t0,
+                          _warnings(w, idx, R, paths))
         out.append(mp_)
         X, R_prev, prev = solved[3].nodes, R, mp_
     return out
@@ -602,7 +660,8 @@ def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | 
         prev = flat[i - 1]
         rv = Rotation.from_matrix(flat[i].pose.R_JH @ prev.pose.R_JH.T).as_rotvec()
         flat[i] = MusclePaths(flat[i].pose, flat[i].anatomy_id,
-                              tuple(_flag(p, prev[p.id], w.options, rv) for p in flat[i].paths), flat[i].wall_time_s)
+                              tuple(_flag(p, prev[p.id], w.options, rv) for p in flat[i].paths), flat[i].wall_time_s,
+                              flat[i].warnings)
     return flat
 
 

@@ -183,7 +183,90 @@ def cmd_paths(args: argparse.Namespace) -> int:
     return 0
 
 
-BENCHES = ("wrapping",)
+def _load_from_args(args: argparse.Namespace, pose):
+    from .forces import loads
+
+    frame = getattr(args, "frame", "thorax")
+    if args.torque_Nm is not None:
+        t = args.torque_Nm if frame == "joint" else __import__("shoulder_drake").thorax_to_joint(
+            args.torque_Nm, pose.elevation)
+        load = loads.torque(t, label=f"torque {args.torque_Nm.tolist()} N m ({frame})")
+    elif args.force_N is not None:
+        if args.point_m is None:
+            raise argparse.ArgumentTypeError("--force-N needs --point-m (humerus frame, m)")
+        if frame == "joint":
+            load = loads.force_at(args.force_N, args.point_m, label="force (joint frame)")
+        else:
+            load = loads.thorax_load(args.force_N, args.point_m, pose, label="force (thorax frame)")
+    else:
+        load = loads.arm_weight(pose, hand_load_N=args.hand_load_N)
+    return load
+
+
+def _add_load_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("load (default: arm weight, 35 N at 0.3 m, 2:1 rhythm)")
+    x = g.add_mutually_exclusive_group()
+    x.add_argument("--load", choices=["arm-weight"], default="arm-weight", help="named load")
+    x.add_argument("--force-N", metavar="FX,FY,FZ", type=_vec, help="force on the humerus, N")
+    x.add_argument("--torque-Nm", metavar="TX,TY,TZ", type=_vec, help="pure torque on the humerus, N m")
+    g.add_argument("--point-m", metavar="X,Y,Z", type=_vec, help="point of the force in the humerus frame, m")
+    g.add_argument("--frame", choices=["thorax", "joint"], default="thorax",
+                   help="frame of --force-N/--torque-Nm (thorax: gravity down, 2:1 rhythm applied)")
+    g.add_argument("--hand-load-N", metavar="N", type=float, default=0.0, help="weight in the hand, N")
+    g.add_argument("--disable", metavar="IDS", default="", help="segments that cannot act, e.g. SSP1,SSP2")
+
+
+def forces_report(sol) -> dict:
+    """JSON-ready summary of a ForceSolution (the ``forces --json`` schema)."""
+    return {
+        "method": sol.method, "status": sol.status,
+        "forces_N": dict(zip(sol.ids, _l(sol.forces_N))),
+        "joint_reaction_N": {"J": _l(sol.joint_reaction_J), "compression": sol.compression_N,
+                             "superior_shear": sol.superior_shear_N, "anterior_shear": sol.anterior_shear_N},
+        "joint_reaction_magnitude_N": sol.joint_reaction_N,
+        "stability_ratio": sol.stability_ratio, "stability_direction_deg": float(np.degrees(sol.stability_direction_rad)),
+        "stability_limit": sol.stability_limit, "stable": sol.stable, "stability_criterion": sol.stability_criterion,
+        "stability_enforced": sol.stability_enforced,
+        "rotator_cuff_supplement_fraction": sol.rotator_cuff_supplement_fraction,
+        "residual_moment_Nm": _l(sol.residual_moment_Nm), "external_moment_Nm": _l(sol.external_moment_Nm),
+        "details": {k: (v if isinstance(v, (int, float, str, type(None))) else str(v)) for k, v in sol.details},
+        "wall_time_s": sol.wall_time_s,
+    }
+
+
+def cmd_forces(args: argparse.Namespace) -> int:
+    from .forces import ForceProblem, solve_forces
+    from .wrapping import wrap
+
+    t0 = time.perf_counter()
+    a = _anatomy(args)
+    pose = _pose(args)
+    load = _load_from_args(args, pose)
+    paths = wrap(a, pose)
+    problem = ForceProblem.from_paths(a, paths, load, disable=args.disable)
+    sol = solve_forces(problem, args.method, args.stability)
+    rep = forces_report(sol)
+    rep["pose_deg"] = dict(zip(("plane_of_elevation", "elevation", "axial_rotation"), pose.degrees))
+    rep["load"] = load.label
+    rep["wall_time_s"] = time.perf_counter() - t0
+    if args.json:
+        json.dump(rep, sys.stdout, indent=1)
+        print()
+        return 0
+    print(f"{sol.method} ({args.stability} stability) at plane {args.plane_deg:g}, elevation {args.elevation_deg:g}, "
+          f"axial {args.axial_deg:g} deg; load: {load.label}")
+    print(f"status {sol.status}; joint reaction {sol.joint_reaction_N:.1f} N (compression {sol.compression_N:.1f} N, "
+          f"superior {sol.superior_shear_N:+.1f} N, anterior {sol.anterior_shear_N:+.1f} N); stability ratio "
+          f"{sol.stability_ratio:.3f} (limit {sol.stability_limit:.3f}, {'stable' if sol.stable else 'UNSTABLE'}); "
+          f"cuff supplement {100 * sol.rotator_cuff_supplement_fraction:.1f} %")
+    for mid, f in sorted(rep["forces_N"].items(), key=lambda kv: -kv[1]):
+        if f > 0.05:
+            print(f"  {mid:6} {f:8.1f} N")
+    print(f"residual moment {np.linalg.norm(sol.residual_moment_Nm):.2e} N m; wall time {rep['wall_time_s']:.3f} s")
+    return 0
+
+
+BENCHES = ("wrapping", "forces")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -191,6 +274,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .wrapping.bench import bench_wrapping
 
         rep = bench_wrapping(n_poses=args.poses)
+    elif args.stage == "forces":
+        from .forces.bench import bench_forces
+
+        rep = bench_forces()
     else:  # pragma: no cover - argparse restricts the choices
         raise AssertionError(args.stage)
     if args.json:
@@ -217,6 +304,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_anatomy_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_paths)
+
+    from .forces import METHODS
+
+    p = sub.add_parser("forces", help="muscle forces by ASFE or a QP criterion at one pose and load")
+    p.add_argument("--method", choices=METHODS, default="asfe")
+    p.add_argument("--stability", choices=["none", "geometric", "ratio"], default="none")
+    _add_pose_args(p)
+    _add_load_args(p)
+    _add_anatomy_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_forces)
 
     p = sub.add_parser("bench", help="measure a stage's speed targets")
     p.add_argument("stage", choices=BENCHES)

@@ -1,0 +1,181 @@
+"""Static-optimisation criteria solved as QPs with OSQP (SPEC §4).
+
+Variables F (K,) N with 0 <= F <= Fmax and the three moment equations
+sum F_i m_i + M_ext = 0.  Objectives (all scaled so the Hessian is O(1)):
+
+* ``sum-force2``       sum F_i^2
+* ``sum-stress2``      sum (F_i / PCSA_i)^2
+* ``sum-activation2``  sum (F_i / Fmax_i)^2
+* ``min-max-stress``   min t subject to F_i / PCSA_i <= t (epigraph), with a
+  1e-6 sum (F/Fmax)^2 term that keeps OSQP's Hessian positive definite.
+  OSQP is a first-order method and often stops at its iteration limit on
+  this LP (measured: 2 of 4 worked loads unconstrained, all with the
+  stability rows); when it does, the same LP is solved by HiGHS
+  (scipy.optimize.linprog) and ``details["solver"]`` says so.
+
+Optional stability constraints keep the joint reaction in a polyhedral
+cone: with compression C(F) = -n . R(F) and shear S(F) = (s . R, a . R),
+every edge (k, h) of the criterion's polygon gives k . S <= h C, linear in
+F; plus C >= 0.  Solver status is reported as it is: ``optimal``,
+``infeasible`` (OSQP's primal-infeasibility certificate) or
+``not_converged`` (iteration limit, inaccurate solution, or a polished
+solution whose moment residual exceeds 0.1 % of the external moment).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from ..errors import InputError
+from .problem import ForceProblem
+from .results import ForceSolution, make_solution
+from .stability import GeometricCriterion, RatioCriterion
+
+QP_METHODS = ("sum-force2", "sum-stress2", "sum-activation2", "min-max-stress")
+
+_SETTINGS = dict(verbose=False, eps_abs=1e-9, eps_rel=1e-9, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
+                 polishing=True, max_iter=20000, polish_refine_iter=10)
+
+
+def _stability_rows(problem: ForceProblem, criterion) -> tuple[np.ndarray, np.ndarray]:
+    """Rows G (k, K) with G F <= g0 that keep the joint reaction inside the criterion's cone."""
+    g = problem.glenoid
+    if g is None:
+        raise InputError("a stability constraint needs the anatomy's glenoid; this problem has none.")
+    if isinstance(criterion, RatioCriterion):
+        normals, h = criterion.halfspaces()
+    elif isinstance(criterion, GeometricCriterion):
+        normals, h = criterion.halfspaces(g)
+    else:
+        raise InputError(f"stability criterion must be ratio or geometric, given {criterion!r}.")
+    U, Fe = problem.lines_of_action, problem.external_force_J
+    # R(F) = U^T F + Fe;  C = -n.R ; S = (s.R, a.R)
+    cU, cE = -(U @ g.normal), -(Fe @ g.normal)
+    sU = np.column_stack([U @ g.superior, U @ g.anterior])
+    sE = np.array([Fe @ g.superior, Fe @ g.anterior])
+    # k.S - h C <= 0  ->  (sU k - h cU) . F <= h cE - k.sE
+    G = sU @ normals.T - np.outer(cU, h)
+    g0 = h * cE - normals @ sE
+    # Compression >= 0: -cU . F <= cE
+    return np.vstack([G.T, -cU[None]]), np.r_[g0, cE]
+
+
+def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=None) -> ForceSolution:
+    """Solve one static-optimisation criterion.
+
+    Parameters
+    ----------
+    problem : ForceProblem
+    method : one of :data:`QP_METHODS`
+    stability : RatioCriterion, GeometricCriterion or None
+        If given, the joint reaction is constrained to its cone; the result
+        is evaluated with the same criterion.
+
+    Returns
+    -------
+    ForceSolution
+    """
+    if method not in QP_METHODS:
+        raise InputError(f"method must be one of {list(QP_METHODS)}, given {method!r}.")
+    t0 = time.perf_counter()
+    K = problem.n
+    en = problem.enabled & (problem.fmax_N > 0)
+    fmax = np.where(en, problem.fmax_N, 0.0)
+    scale = max(float(fmax.max()), 1.0)  # variables x = F / scale are O(1)
+    pcsa = problem.pcsa_m2
+    if method == "sum-force2":
+        w = np.ones(K)
+    elif method == "sum-stress2":
+        w = (pcsa.mean() / pcsa) ** 2
+    else:
+        w = (scale / np.where(fmax > 0, fmax, scale)) ** 2
+    n_var = K
+    P = sp.diags(2.0 * w, format="csc")
+    q = np.zeros(n_var)
+    rows, lo, hi = [], [], []
+    # Moment equations (in N m, scaled): m^T x * scale = -M_ext
+    ma = np.zeros((3, n_var))
+    ma[:, :K] = problem.moment_arms.T * scale
+    rows.append(ma)
+    lo.append(-problem.external_moment)
+    hi.append(-problem.external_moment)
+    # Bounds 0 <= x <= fmax / scale.
+    box = np.zeros((K, n_var))
+    box[:, :K] = np.eye(K)
+    rows.append(box)
+    lo.append(np.zeros(K))
+    hi.append(fmax / scale)
+    stab = None
+    if stability is not None:
+        G, g0 = _stability_rows(problem, stability)
+        norm = np.maximum(np.linalg.norm(G, axis=1), 1e-12)  # unit rows: OSQP converges far better
+        G, g0 = G / norm[:, None], g0 / norm
+        stab = (G * scale, g0)
+        rows.append(G * scale)
+        lo.append(np.full(len(G), -np.inf))
+        hi.append(g0)
+    if method == "min-max-stress":
+        ref = pcsa.mean()
+        n_var = K + 1
+        P = sp.diags(np.r_[1e-6 * 2.0 * w, 0.0], format="csc")
+        q = np.r_[np.zeros(K), 1.0]
+        rows = [np.c_[r, np.zeros(len(r))] for r in rows]
+        # x_i * ref / pcsa_i - t <= 0  (t = max stress * ref / scale)
+        rows.append(np.c_[np.diag(ref / pcsa), -np.ones(K)])
+        lo.append(np.full(K, -np.inf))
+        hi.append(np.zeros(K))
+    A = sp.csc_matrix(np.vstack(rows))
+    solver = osqp.OSQP()
+    settings = dict(_SETTINGS, max_iter=4000) if method == "min-max-stress" else _SETTINGS
+    solver.setup(P, q, A, np.concatenate(lo), np.concatenate(hi), **settings)
+    res = solver.solve(raise_error=False)
+    status_val = res.info.status_val
+    x = res.x[:K] if res.x is not None else np.zeros(K)
+    used = "osqp"
+    if method == "min-max-stress" and status_val != osqp.SolverStatus.OSQP_SOLVED:
+        x_lp, lp_status = _min_max_lp(problem, scale, fmax, pcsa, stab)
+        used = f"highs (osqp: {res.info.status})"
+        if x_lp is not None:
+            x, status_val = x_lp, osqp.SolverStatus.OSQP_SOLVED
+        elif lp_status == "infeasible":
+            status_val = osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE
+    if status_val in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
+        status, F = "infeasible", np.zeros(K)
+    elif status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(x)):
+        F = np.clip(x * scale, 0.0, fmax)
+        ext = max(float(np.linalg.norm(problem.external_moment)), 1e-9)
+        status = "optimal" if np.linalg.norm(problem.residual(F)) <= 1e-3 * ext else "not_converged"
+    else:
+        status = "not_converged"
+        F = np.clip(np.nan_to_num(x) * scale, 0.0, fmax)
+    return make_solution(problem, method, status, F, stability, time.perf_counter() - t0,
+                         solver=used, solver_status=res.info.status, iterations=int(res.info.iter),
+                         polish=int(res.info.status_polish))
+
+
+def _min_max_lp(problem: ForceProblem, scale: float, fmax: np.ndarray, pcsa: np.ndarray, stab):
+    """x (K,) of min t s.t. x_i <= t pcsa_i (x = F / scale), moments, bounds, stability, by HiGHS."""
+    from scipy.optimize import linprog
+
+    K = problem.n
+    c = np.r_[np.zeros(K), 1.0]
+    A_eq = np.c_[problem.moment_arms.T * scale, np.zeros(3)]
+    b_eq = -problem.external_moment
+    A_ub = [np.c_[np.eye(K), -pcsa[:, None]]]
+    b_ub = [np.zeros(K)]
+    if stab is not None:
+        A_ub.append(np.c_[stab[0], np.zeros(len(stab[0]))])
+        b_ub.append(stab[1])
+    bounds = [(0.0, f / scale) for f in fmax] + [(0.0, None)]
+    res = linprog(c, A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub), A_eq=A_eq, b_eq=b_eq, bounds=bounds,
+                  method="highs")
+    if res.status == 0:
+        return res.x[:K], "optimal"
+    return None, "infeasible" if res.status == 2 else f"linprog status {res.status}: {res.message}"
+
+
+__all__ = ["solve_qp", "QP_METHODS"]

@@ -1,0 +1,181 @@
+"""Joint-stability criteria: geometric (line of action inside the rim) and stability ratio.
+
+Both take the joint reaction F (force of the humerus on the glenoid, J) and
+work in the glenoid frame: compression C = -F . n, shear S = (F . s, F . a).
+The shear direction angle is measured in the glenoid plane from superior
+towards anterior: superior 0, antero-superior 45 deg, anterior 90 deg, ...,
+postero-superior 315 deg (the eight cadaver-protocol directions).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._checks import finite_array
+from ..anatomy.glenoid import Glenoid
+from ..errors import InputError
+
+DIRECTION_NAMES = ("superior", "antero-superior", "anterior", "antero-inferior", "inferior",
+                   "postero-inferior", "posterior", "postero-superior")
+DIRECTION_ANGLES = np.radians(np.arange(0, 360, 45))
+
+#: Default directional limits: the Lippitt-fitted polynomial of Hasan et al.
+#: (2025) as tabulated in data/reference/T1_stability_ratios.csv (rows
+#: T1-004..T1-011; labels tentative), 50 N compression, labrum intact.  The
+#: contact model (issue 5) will supply computed limits.
+DEFAULT_LIMITS = (0.509, 0.336, 0.273, 0.427, 0.534, 0.444, 0.296, 0.350)
+
+
+@dataclass(frozen=True)
+class StabilityEval:
+    """Result of a stability test on one joint reaction.
+
+    compression_N, superior_N, anterior_N : glenoid-frame components
+    ratio : |shear| / compression (inf if no compression)
+    direction_rad : shear direction (0 superior, pi/2 anterior)
+    limit : the allowed ratio in that direction (nan for the geometric test)
+    stable : bool
+    """
+
+    compression_N: float
+    superior_N: float
+    anterior_N: float
+    ratio: float
+    direction_rad: float
+    limit: float
+    stable: bool
+
+
+def glenoid_components(glenoid: Glenoid, F_J: np.ndarray) -> tuple[float, float, float]:
+    """(compression, superior shear, anterior shear) of a force on the glenoid, N."""
+    F = np.asarray(F_J, float)
+    return float(-F @ glenoid.normal), float(F @ glenoid.superior), float(F @ glenoid.anterior)
+
+
+def _ratio(glenoid: Glenoid, F_J: np.ndarray) -> tuple[float, float, float, float, float]:
+    c, s, a = glenoid_components(glenoid, F_J)
+    shear = float(np.hypot(s, a))
+    ratio = shear / c if c > 0 else float("inf")
+    return c, s, a, ratio, float(np.arctan2(a, s) % (2 * np.pi))
+
+
+@dataclass(frozen=True)
+class RatioCriterion:
+    """Stable if shear / compression <= the limit in the shear direction.
+
+    Parameters
+    ----------
+    limits : (k,) float, k >= 8, ratios at equally spaced directions starting
+        superior and turning towards anterior (see module docstring);
+        linearly interpolated in angle.
+    """
+
+    limits: tuple[float, ...] = DEFAULT_LIMITS
+    name: str = "ratio"
+
+    def __post_init__(self) -> None:
+        lim = finite_array("limits", self.limits, (None,))
+        if len(lim) < 8 or np.any(lim <= 0):
+            raise InputError(f"limits must hold 8 or more positive ratios, given {lim.tolist()}.")
+        object.__setattr__(self, "limits", tuple(float(x) for x in lim))
+
+    @property
+    def angles(self) -> np.ndarray:
+        return np.arange(len(self.limits)) * 2 * np.pi / len(self.limits)
+
+    def limit(self, direction_rad: float) -> float:
+        ang = np.r_[self.angles, 2 * np.pi]
+        lim = np.r_[self.limits, self.limits[0]]
+        return float(np.interp(direction_rad % (2 * np.pi), ang, lim))
+
+    def evaluate(self, glenoid: Glenoid, F_J: np.ndarray) -> StabilityEval:
+        c, s, a, ratio, d = _ratio(glenoid, F_J)
+        lim = self.limit(d)
+        return StabilityEval(c, s, a, ratio, d, lim, bool(c > 0 and ratio <= lim * (1 + 1e-9)))
+
+    def halfspaces(self, samples: int = 16) -> tuple[np.ndarray, np.ndarray]:
+        """Inner polygon of the limit curve: rows (k_s, k_a) and offsets h with
+        k_s S_s + k_a S_a <= h C for every edge, C the compression.
+
+        The polygon joins the limit curve at ``samples`` directions, so it lies
+        inside the (interpolated) curve: a QP that satisfies it is stable.
+        """
+        th = np.arange(samples) * 2 * np.pi / samples
+        pts = np.array([[self.limit(t) * np.cos(t), self.limit(t) * np.sin(t)] for t in th])
+        nxt = np.roll(pts, -1, axis=0)
+        edge = nxt - pts
+        normal = np.column_stack([edge[:, 1], -edge[:, 0]])  # outward for counter-clockwise points
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        return normal, (normal * pts).sum(1)
+
+
+@dataclass(frozen=True)
+class GeometricCriterion:
+    """Stable if the joint reaction's line, through the head centre, meets the
+    glenoid plane inside the rim outline (thesis's geometric criterion); the
+    outline is taken as its convex hull."""
+
+    name: str = "geometric"
+
+    def evaluate(self, glenoid: Glenoid, F_J: np.ndarray) -> StabilityEval:
+        c, s, a, ratio, d = _ratio(glenoid, F_J)
+        F = np.asarray(F_J, float)
+        denom = F @ glenoid.normal
+        if denom >= 0:  # pulls away from the glenoid
+            return StabilityEval(c, s, a, ratio, d, float("nan"), False)
+        t = (glenoid.bone_center_m @ glenoid.normal) / denom
+        hit = t * F - glenoid.bone_center_m
+        # Same convex cone as the QP constraints (points on the rim count as inside).
+        normals, h = self.halfspaces(glenoid)
+        S = np.array([s, a]) / c
+        return StabilityEval(c, s, a, ratio, d, float("nan"), bool(np.max(normals @ S - h) <= 1e-9))
+
+    def halfspaces(self, glenoid: Glenoid) -> tuple[np.ndarray, np.ndarray]:
+        """Limits of the equivalent cone: the rim outline seen from the head centre,
+        as ratios along its convex hull (a point inside the hull at distance
+        D = |bone centre| from the centre subtends shear/compression = r / D)."""
+        hull = _hull(glenoid.outline_2d()) / np.linalg.norm(glenoid.bone_center_m)
+        nxt = np.roll(hull, -1, axis=0)
+        edge = nxt - hull
+        normal = np.column_stack([edge[:, 1], -edge[:, 0]])
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        off = (normal * hull).sum(1)
+        sign = np.sign(off)
+        return normal * sign[:, None], off * sign
+
+
+def _hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (counter-clockwise) of the rim outline: the jagged mesh boundary
+    is replaced by the rim it spans, for both the test and the QP cone."""
+    from scipy.spatial import ConvexHull
+
+    return points[ConvexHull(points).vertices]
+
+
+def _inside(p: np.ndarray, poly: np.ndarray) -> bool:
+    x, y = p
+    inside = False
+    n = len(poly)
+    for i in range(n):
+        x1, y1 = poly[i]
+        x2, y2 = poly[(i + 1) % n]
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+def make_criterion(name: str | None, limits=None):
+    """``none`` / ``geometric`` / ``ratio`` (optionally with limits) -> criterion or None."""
+    if name in (None, "none"):
+        return None
+    if name == "geometric":
+        return GeometricCriterion()
+    if name == "ratio":
+        return RatioCriterion() if limits is None else RatioCriterion(tuple(limits))
+    raise InputError(f"stability must be one of ['none', 'geometric', 'ratio'], given {name!r}.")
+
+
+__all__ = ["RatioCriterion", "GeometricCriterion", "StabilityEval", "glenoid_components", "make_criterion",
+           "DIRECTION_NAMES", "DIRECTION_ANGLES", "DEFAULT_LIMITS"]

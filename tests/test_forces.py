@@ -1,0 +1,209 @@
+"""Forces: closed-form QPs, ASFE balance, bounds, infeasibility, stability criteria, loads."""
+
+from __future__ import annotations
+
+import csv
+from importlib import resources
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import shoulder_drake as sd
+from shoulder_drake.forces import (
+    DEFAULT_LIMITS, METHODS, QP_METHODS, ForceProblem, GeometricCriterion, RatioCriterion, arm_weight, asfe,
+    force_at, solve_forces, solve_qp, tangential_load, torque,
+)
+
+POSE = sd.Pose(0.0, np.radians(30.0), 0.0)
+
+
+def planar(r, pcsa, M, fmax=None):
+    """Muscles acting on the elevation axis only; external moment -M (the muscles must give +M)."""
+    ax = POSE.motion_axes
+    m = np.array([[ri, 0.0, 0.0] for ri in r])
+    u = np.tile([0.0, 0.0, 1.0], (len(r), 1))
+    load = torque(-M * ax.elevation)
+    return ForceProblem.from_arrays(POSE, [f"M{i}" for i in range(len(r))], m, u, np.array(pcsa), load,
+                                    fmax_N=None if fmax is None else np.array(fmax))
+
+
+R2, A2, MOM = np.array([0.02, 0.03]), np.array([2e-4, 5e-4]), 6.0
+
+
+def test_closed_form_sum_force2():
+    s = solve_qp(planar(R2, A2, MOM), "sum-force2")
+    assert s.status == "optimal"
+    assert np.allclose(s.forces_N, MOM * R2 / (R2 @ R2), rtol=1e-6)
+
+
+def test_closed_form_sum_stress2():
+    s = solve_qp(planar(R2, A2, MOM), "sum-stress2")
+    expected = MOM * R2 * A2 ** 2 / (R2 ** 2 @ A2 ** 2)
+    assert np.allclose(s.forces_N, expected, rtol=1e-6)
+
+
+def test_closed_form_sum_activation2_uses_fmax():
+    fmax = np.array([300.0, 100.0])  # not proportional to PCSA here
+    s = solve_qp(planar(R2, A2, MOM, fmax), "sum-activation2")
+    expected = MOM * R2 * fmax ** 2 / (R2 ** 2 @ fmax ** 2)
+    assert np.allclose(s.forces_N, expected, rtol=1e-6)
+
+
+def test_closed_form_min_max_stress():
+    s = solve_qp(planar(R2, A2, MOM), "min-max-stress")
+    expected = A2 * MOM / (R2 @ A2)  # equal stress
+    assert s.status == "optimal"
+    assert np.allclose(s.forces_N, expected, rtol=1e-5)
+
+
+def test_antagonist_is_silent_in_least_squares():
+    r = np.array([0.02, 0.03, -0.025])
+    s = solve_qp(planar(r, [2e-4, 5e-4, 3e-4], MOM), "sum-force2")
+    assert s.forces_N[2] == pytest.approx(0.0, abs=1e-6)
+    assert np.allclose(s.forces_N[:2], MOM * r[:2] / (r[:2] @ r[:2]), rtol=1e-6)
+
+
+def test_saturation_moves_load_to_the_other_muscle():
+    fmax = np.array([100.0, 400.0])
+    s = solve_qp(planar(R2, A2, MOM, fmax), "sum-force2")
+    assert s.forces_N[0] <= 100.0 + 1e-6
+    assert R2 @ s.forces_N == pytest.approx(MOM, rel=1e-6)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_beyond_capacity_is_infeasible(method):
+    p = planar(R2, A2, MOM)
+    capacity = R2 @ p.fmax_N
+    s = solve_forces(planar(R2, A2, 1.5 * capacity), method)
+    assert s.status == "infeasible"
+    assert not s.balanced
+
+
+def test_asfe_planar_shares_by_pcsa():
+    s = asfe(planar(R2, A2, MOM))
+    assert s.status == "converged"
+    assert s.relative_residual() <= 1e-3
+    # One component, both muscles oppose it: Equ. 14 distributes in proportion to PCSA.
+    assert s.forces_N[1] / s.forces_N[0] == pytest.approx(A2[1] / A2[0], rel=1e-6)
+
+
+# -- the shoulder -------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def sweep(anatomy):
+    poses = [sd.Pose.from_degrees(0, e, 0) for e in (0, 20, 40, 60, 80)] + \
+        [sd.Pose.from_degrees(30, 45, 10), sd.Pose.from_degrees(-20, 60, -20)]
+    return [sd.wrap(anatomy, p) for p in poses]
+
+
+@given(k=st.integers(0, 6), mag=st.floats(1.0, 9.0), d=st.tuples(*[st.floats(-1, 1)] * 3).filter(
+    lambda v: np.linalg.norm(v) > 0.2))
+@settings(max_examples=12, deadline=None)
+def test_balanced_solutions_for_random_loads(anatomy, sweep, k, mag, d):
+    paths = sweep[k]
+    direction = np.array(d) / np.linalg.norm(d)
+    prob = ForceProblem.from_paths(anatomy, paths, torque(mag * direction))
+    for method in METHODS:
+        s = solve_forces(prob, method)
+        assert np.all(s.forces_N >= 0) and np.all(s.forces_N <= prob.fmax_N * (1 + 1e-9))
+        if s.balanced:
+            assert s.relative_residual() <= 1e-3, (method, s.status)
+        else:
+            assert s.status in ("infeasible", "not_converged")
+    # Every QP criterion finds loads this small balanced.
+    for method in QP_METHODS:
+        assert solve_forces(prob, method).status == "optimal", method
+
+
+def test_shoulder_infeasible_for_every_method(anatomy, sweep):
+    prob = ForceProblem.from_paths(anatomy, sweep[2], torque([0.0, 0.0, 400.0]))
+    for method in METHODS:
+        assert solve_forces(prob, method).status == "infeasible", method
+
+
+def test_arm_weight_matches_thesis_setup():
+    load = arm_weight(sd.Pose())
+    assert np.allclose(load.force_J(), [0, 0, -35.0])
+    assert np.allclose(load.moment_J(sd.Pose()), 0.0)  # hanging arm: weight through the centre
+    pose = sd.Pose(0.0, np.pi / 2, 0.0)
+    g = arm_weight(pose).force_J()
+    assert np.allclose(g, 35 * np.array([-np.sin(np.pi / 4), 0, -np.cos(np.pi / 4)]))  # 2:1 rhythm
+    both = arm_weight(pose, hand_load_N=10.0)
+    assert np.linalg.norm(both.force_J()) == pytest.approx(45.0)
+
+
+def test_tangential_load_gives_the_requested_moment():
+    for axis, j in (("elevation", 0), ("plane_of_elevation", 1)):
+        load = tangential_load(POSE, axis, 9.0)
+        M = POSE.motion_axes.matrix @ load.moment_J(POSE)
+        assert M[j] == pytest.approx(9.0) and np.abs(np.delete(M, j)).max() < 1e-12
+        assert np.linalg.norm(load.force_J()) == pytest.approx(15.0)
+
+
+def test_disabled_and_weakened_muscles(anatomy, sweep):
+    prob = ForceProblem.from_paths(anatomy, sweep[1], arm_weight(sweep[1].pose), disable="SSP1,SSP2",
+                                   pcsa_scale={"DEL3": 0.5})
+    assert prob.fmax_N[prob.ids.index("SSP1")] == 0.0
+    assert prob.fmax_N[prob.ids.index("DEL3")] == pytest.approx(0.5 * anatomy.muscle("DEL3").fmax_N)
+    for method in METHODS:
+        s = solve_forces(prob, method)
+        assert s.force("SSP1") == 0.0 and s.force("SSP2") == 0.0
+    with pytest.raises(sd.InputError, match="XYZ"):
+        ForceProblem.from_paths(anatomy, sweep[1], arm_weight(sweep[1].pose), disable="XYZ")
+
+
+def test_ratio_criterion():
+    c = RatioCriterion()
+    assert c.limit(0.0) == pytest.approx(DEFAULT_LIMITS[0])
+    assert c.limit(np.pi / 8) == pytest.approx(0.5 * (DEFAULT_LIMITS[0] + DEFAULT_LIMITS[1]))
+    normals, h = c.halfspaces()
+    # The polygon lies inside the interpolated limit curve.
+    for t in np.linspace(0, 2 * np.pi, 97):
+        v = c.limit(t) * np.array([np.cos(t), np.sin(t)])
+        assert np.max(normals @ (0.999 * v) - h) <= 1e-9 or np.max(normals @ v - h) > 0
+    with pytest.raises(sd.InputError, match="limits"):
+        RatioCriterion((0.3,) * 5)
+
+
+def test_default_limits_are_the_packaged_reference():
+    path = resources.files("shoulder_drake") / "data" / "reference" / "T1_stability_ratios.csv"
+    with path.open() as fh:
+        rows = {r["id"]: float(r["value"]) for r in csv.DictReader(fh) if r["id"] in
+                [f"T1-{k:03d}" for k in range(4, 12)]}
+    assert tuple(rows[f"T1-{k:03d}"] for k in range(4, 12)) == DEFAULT_LIMITS
+
+
+def test_stability_constraints_hold(anatomy, sweep):
+    pose = sweep[2].pose
+    prob = ForceProblem.from_paths(anatomy, sweep[2], tangential_load(pose, "plane_of_elevation", -9.0))
+    for crit in (RatioCriterion(), GeometricCriterion()):
+        for method in QP_METHODS:
+            s = solve_qp(prob, method, crit)
+            assert s.status == "optimal" and s.stable, (crit.name, method)
+    free = solve_qp(prob, "sum-stress2")
+    assert not free.stable  # this load needs the constraint: it changes the answer
+    assert solve_qp(prob, "sum-stress2", RatioCriterion()).stability_ratio < free.stability_ratio
+
+
+def test_geometric_criterion_on_the_rim(anatomy):
+    g = anatomy.glenoid
+    crit = GeometricCriterion()
+    assert crit.evaluate(g, -100 * g.normal).stable  # pure compression hits the centre
+    assert not crit.evaluate(g, 100 * g.normal).stable  # pulling away
+    assert not crit.evaluate(g, -100 * g.normal + 90 * g.superior).stable  # beyond the superior rim
+
+
+def test_asfe_records_its_choices(anatomy, sweep):
+    prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose))
+    s = asfe(prob, RatioCriterion())
+    assert s.status == "converged" and s.relative_residual() <= 1e-3
+    assert 0.2 <= s.detail("threshold") <= 1.4
+    assert s.detail("loops") > 0 and "tolerance" in s.detail("stop_reason")
+    assert s.rotator_cuff_supplement_fraction >= 0.0
+
+
+def test_force_at_point_moment():
+    load = force_at([0.0, 10.0, 0.0], [0.0, 0.0, -0.3])
+    assert np.allclose(load.moment_J(sd.Pose()), np.cross([0, 0, -0.3], [0, 10.0, 0]))

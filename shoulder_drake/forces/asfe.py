@@ -116,17 +116,18 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
 
     best_err = np.full(T, np.inf)
     best_loop = np.zeros(T, np.int64)
-    for loop in range(1, p.max_loops + 1):
+    while True:
         err = np.linalg.norm(V, axis=1)
         stop(err <= tol, "converged", f"|V| <= tolerance {tol:.3g} N m ({p.tolerance:g} of |M_ext|)")
         improved = err < best_err * (1 - 1e-4)
         best_err = np.where(improved, err, best_err)
-        best_loop = np.where(improved, loop, best_loop)
-        stop(loop - best_loop > p.stall_loops, "not_converged",
+        best_loop = np.where(improved, loops, best_loop)
+        stop(loops - best_loop > p.stall_loops, "not_converged",
              f"stalled: |V| did not fall for {p.stall_loops} loops")
+        stop(loops >= p.max_loops, "not_converged", f"{p.max_loops} loops without reaching the tolerance")
         if not running.any():
             break
-        loops[running] = loop
+        loops[running] += 1
         sig = np.abs(V) > tol / np.sqrt(3)  # (T, 3) components that still matter
         c = np.argmax(np.abs(V), axis=1)  # (T,)
         Vc = V[rows, c]
@@ -187,7 +188,6 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
         F = F_new
         off |= F >= fmax * (1 - 1e-12)
         V = V_new
-    stop(running.copy(), "not_converged", f"{p.max_loops} loops without reaching the tolerance")
     return _Runs(F, status, loops, reason)
 
 

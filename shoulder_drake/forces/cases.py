@@ -1,0 +1,96 @@
+"""The thesis's worked loading cases and the method-comparison sweep (SPEC §3 table)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..anatomy.frames import Pose
+from ..anatomy.model import Anatomy
+from .loads import Load, arm_weight, tangential_load, torque
+from .problem import ForceProblem
+from .results import ForceSolution
+
+#: Thesis worked cases at 30 deg scapular-plane elevation (SPEC §3): name ->
+#: (muscular action, thesis resultant N, thesis dominant segments).
+THESIS_CASES = {
+    "+elevation": ("abduction", 450.0, "DEL3, DEL4 (~1/2 of resultant), then BICL, SSP, ISP"),
+    "-elevation": ("adduction", 204.0, "TMAJ, then TRI, DEL5-6, LAT, PEC3, ISP, BICS, COR, TMIN"),
+    "+plane": ("anterior flexion", 316.0, "DEL1, then PEC, DEL2-3, TMIN, ISP1, SSP, SSC, BICS, COR; RC 1.6 %"),
+    "-plane": ("posterior flexion", 466.0, "DEL3, DEL4 (~2/3 of total force), TMAJ, LAT, DEL5-6, TRI, ISP"),
+    "+axial": ("internal rotation", 642.0, "SSC1-3 (~3/4), DEL3-4, LAT"),
+    "-axial": ("external rotation", 478.0, "ISP2-3, TMIN, then COR, BICS, SSP"),
+}
+
+
+def worked_case_load(name: str, pose: Pose, moment_Nm: float = 9.0) -> Load:
+    """External load of a worked case: the muscles must produce ``moment_Nm`` in the named action.
+
+    Elevation and plane cases: 15 N at 0.6 m perpendicular to the humerus
+    (9 N m); axial cases: a pure 9 N m torque.  The external moment is
+    opposite to the muscular action.
+    """
+    sign = 1.0 if name[0] == "+" else -1.0
+    axis = name[1:]
+    if axis == "elevation":
+        return tangential_load(pose, "elevation", -sign * moment_Nm)
+    if axis == "plane":
+        return tangential_load(pose, "plane_of_elevation", -sign * moment_Nm)
+    if axis == "axial":
+        return torque(-sign * moment_Nm * pose.motion_axes.axial_rotation, label=f"{-sign * moment_Nm:+g} N m axial")
+    raise ValueError(name)
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Per-solution figures for comparison tables."""
+
+    method: str
+    stability: str
+    case: str
+    status: str
+    joint_reaction_N: float
+    stability_ratio: float
+    stable: bool
+    active: int
+    rc_supplement: float
+    co_contraction: tuple[float, float, float]
+    dominant: str
+    wall_time_s: float
+
+
+def co_contraction(problem: ForceProblem, sol: ForceSolution) -> tuple[float, float, float]:
+    """Antagonist / protagonist moment per motion axis (0 = no co-contraction).
+
+    Protagonists act against the external moment on that axis, antagonists
+    with it; axes whose external moment is negligible (< 1 % of the
+    largest) report the smaller / larger of the two muscle moments.
+    """
+    contrib = sol.forces_N[:, None] * problem.moment_arms  # (K, 3)
+    ext = problem.external_moment
+    out = []
+    for j in range(3):
+        pos = contrib[:, j][contrib[:, j] > 0].sum()
+        neg = -contrib[:, j][contrib[:, j] < 0].sum()
+        if abs(ext[j]) > 0.01 * np.abs(ext).max():
+            pro, anti = (pos, neg) if ext[j] < 0 else (neg, pos)
+        else:
+            pro, anti = max(pos, neg), min(pos, neg)
+        out.append(float(anti / pro) if pro > 0 else 0.0)
+    return tuple(out)  # type: ignore[return-value]
+
+
+def summarize(problem: ForceProblem, sol: ForceSolution, case: str, stability: str) -> Summary:
+    order = np.argsort(-sol.forces_N)
+    dom = ", ".join(f"{sol.ids[k]} {sol.forces_N[k]:.0f}" for k in order[:5] if sol.forces_N[k] > 1.0)
+    return Summary(sol.method, stability, case, sol.status, sol.joint_reaction_N, sol.stability_ratio,
+                   bool(sol.stable), sol.active_count, sol.rotator_cuff_supplement_fraction,
+                   co_contraction(problem, sol), dom, sol.wall_time_s)
+
+
+def elevation_load(pose: Pose) -> Load:
+    return arm_weight(pose)
+
+
+__all__ = ["THESIS_CASES", "worked_case_load", "Summary", "summarize", "co_contraction", "elevation_load"]

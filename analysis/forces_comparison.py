@@ -105,10 +105,10 @@ def main(argv=None) -> int:
         ls = "-" if stab == "none" else "--"
         axes[0].plot(elev, [s.joint_reaction_N for s in lst], ls, label=f"{method} {stab}")
         axes[1].plot(elev, [s.active for s in lst], ls, label=f"{method} {stab}")
-        axes[2].plot(elev, [max(s.co_contraction) for s in lst], ls, label=f"{method} {stab}")
+        axes[2].plot(elev, [np.nansum(s.co_contraction) for s in lst], ls, label=f"{method} {stab}")
         axes[3].plot(elev, [s.stability_ratio for s in lst], ls, label=f"{method} {stab}")
     for ax, t in zip(axes, ("joint resultant (N)", "active segments (> 1 N)",
-                            "co-contraction (max antagonist/protagonist)", "stability ratio")):
+                            "co-contraction: self-cancelling moment / |M_ext| (sum of axes)", "stability ratio")):
         ax.set_title(t)
         ax.set_xlabel("GH elevation (deg)")
     axes[0].legend(fontsize=7)
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
           f"total {time.perf_counter() - t0:.1f} s")
     for (method, stab), lst in table.items():
         print(f"  {method:16} {stab:5}: resultant {' '.join(f'{s.joint_reaction_N:4.0f}' for s in lst)} N; "
-              f"max co-contraction {max(max(s.co_contraction) for s in lst):.2f}; "
+              f"co-contraction {' '.join(f'{np.nansum(s.co_contraction):.2f}' for s in lst)}; "
               f"statuses {sorted(set(s.status for s in lst))}")
     return 0
 

@@ -61,24 +61,20 @@ class Summary:
 
 
 def co_contraction(problem: ForceProblem, sol: ForceSolution) -> tuple[float, float, float]:
-    """Antagonist / protagonist moment per motion axis (0 = no co-contraction).
+    """Co-contraction per motion axis: the muscle moment that cancels itself on that axis,
+    min(sum of positive, sum of negative muscle moments), divided by |M_ext| (N m / N m).
 
-    Protagonists act against the external moment on that axis, antagonists
-    with it; axes whose external moment is negligible (< 1 % of the
-    largest) report the smaller / larger of the two muscle moments.
+    0 means every muscle acting about that axis pulls the same way; it is
+    defined on every axis (also where the external moment is zero) and NaN
+    only when there is no external moment at all.
     """
     contrib = sol.forces_N[:, None] * problem.moment_arms  # (K, 3)
-    ext = problem.external_moment
-    out = []
-    for j in range(3):
-        pos = contrib[:, j][contrib[:, j] > 0].sum()
-        neg = -contrib[:, j][contrib[:, j] < 0].sum()
-        if abs(ext[j]) > 0.01 * np.abs(ext).max():
-            pro, anti = (pos, neg) if ext[j] < 0 else (neg, pos)
-        else:
-            pro, anti = max(pos, neg), min(pos, neg)
-        out.append(float(anti / pro) if pro > 0 else 0.0)
-    return tuple(out)  # type: ignore[return-value]
+    ext = float(np.linalg.norm(problem.external_moment))
+    if ext == 0:
+        return (float("nan"),) * 3  # type: ignore[return-value]
+    pos = np.where(contrib > 0, contrib, 0.0).sum(0)
+    neg = -np.where(contrib < 0, contrib, 0.0).sum(0)
+    return tuple(float(v) for v in np.minimum(pos, neg) / ext)  # type: ignore[return-value]
 
 
 def summarize(problem: ForceProblem, sol: ForceSolution, case: str, stability: str) -> Summary:

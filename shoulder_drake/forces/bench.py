@@ -1,0 +1,61 @@
+"""Forces benchmark (``shoulder-drake bench forces``): prints the issue's figures."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..anatomy.frames import Pose
+from ..anatomy.model import load_anatomy
+from ..wrapping import wrap_many
+from . import METHODS, ForceProblem, RatioCriterion, asfe, solve_forces, solve_qp
+from .cases import elevation_load
+from .criteria import QP_METHODS
+
+
+def bench_forces() -> dict:
+    """Time ASFE and the QPs on the default anatomy (wrapping excluded: paths are solved first).
+
+    * ``asfe_ms_per_pose``: median ASFE (full threshold sweep, no stability
+      criterion) over scapular-plane elevation 10..80 deg, arm weight.
+    * ``qp_ms_per_solve``: median of one QP solve, every criterion, unconstrained.
+    * ``qp_stability_ms_per_solve``: the same with the stability-ratio cone.
+    * ``comparison_wall_s``: 9 poses (0..80 deg) x all methods, unconstrained
+      and stability-constrained, one core.
+    """
+    a = load_anatomy()
+    poses = [Pose(0.0, e, 0.0) for e in np.radians(np.arange(0, 81, 10))]
+    sweep = wrap_many(a, poses, progress=False)
+    problems = [ForceProblem.from_paths(a, p, elevation_load(p.pose)) for p in sweep]
+    t_asfe, t_qp, t_qps = [], [], []
+    for prob in problems[1:]:
+        t0 = time.perf_counter()
+        asfe(prob)
+        t_asfe.append(time.perf_counter() - t0)
+        for method in QP_METHODS:
+            t0 = time.perf_counter()
+            solve_qp(prob, method)
+            t_qp.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            solve_qp(prob, method, RatioCriterion())
+            t_qps.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    statuses = []
+    for prob in problems:
+        for method in METHODS:
+            for stab in ("none", "ratio"):
+                statuses.append(solve_forces(prob, method, stab).status)
+    wall = time.perf_counter() - t0
+    return {
+        "asfe_ms_per_pose": float(np.median(t_asfe) * 1e3),
+        "asfe_ms_max": float(np.max(t_asfe) * 1e3),
+        "qp_ms_per_solve": float(np.median(t_qp) * 1e3),
+        "qp_stability_ms_per_solve": float(np.median(t_qps) * 1e3),
+        "comparison_wall_s": wall,
+        "comparison_solves": len(statuses),
+        "comparison_balanced_fraction": float(np.mean([s in ("optimal", "converged") for s in statuses])),
+    }
+
+
+__all__ = ["bench_forces"]

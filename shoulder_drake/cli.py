@@ -46,6 +46,11 @@ def _l(a: np.ndarray) -> list[float]:
     return [float(x) for x in np.asarray(a).ravel()]
 
 
+def _print_json(rep: dict) -> None:
+    json.dump(rep, sys.stdout, indent=1)
+    print()
+
+
 def anatomy_report(a) -> dict:
     """JSON-ready summary of an anatomy (the ``anatomy --json`` schema)."""
     from . import __version__
@@ -113,8 +118,7 @@ def cmd_anatomy(args: argparse.Namespace) -> int:
     rep = anatomy_report(_anatomy(args))
     rep["wall_time_s"] = time.perf_counter() - t0
     if args.json:
-        json.dump(rep, sys.stdout, indent=1)
-        print()
+        _print_json(rep)
     else:
         _print_anatomy(rep)
     return 0
@@ -164,8 +168,7 @@ def cmd_paths(args: argparse.Namespace) -> int:
     rep = paths_report(mp)
     rep["wall_time_s"] = time.perf_counter() - t0
     if args.json:
-        json.dump(rep, sys.stdout, indent=1)
-        print()
+        _print_json(rep)
         return 0
     print(f"muscle paths at plane {args.plane_deg:g} deg, elevation {args.elevation_deg:g} deg, axial "
           f"{args.axial_deg:g} deg ({rep['anatomy']}); moment arms in mm on (elevation, plane, axial)")
@@ -250,8 +253,7 @@ def cmd_forces(args: argparse.Namespace) -> int:
     rep["load"] = load.label
     rep["wall_time_s"] = time.perf_counter() - t0
     if args.json:
-        json.dump(rep, sys.stdout, indent=1)
-        print()
+        _print_json(rep)
         return 0
     print(f"{sol.method} ({args.stability} stability) at plane {args.plane_deg:g}, elevation {args.elevation_deg:g}, "
           f"axial {args.axial_deg:g} deg; load: {load.label}")
@@ -281,8 +283,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:  # pragma: no cover - argparse restricts the choices
         raise AssertionError(args.stage)
     if args.json:
-        json.dump(rep, sys.stdout, indent=1)
-        print()
+        _print_json(rep)
     else:
         print(f"bench {args.stage}:")
         for k, v in rep.items():

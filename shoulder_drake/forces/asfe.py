@@ -93,7 +93,7 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     fmax = problem.fmax_N
     able = problem.enabled & (fmax > 0)
     R = problem.pcsa_m2 / problem.pcsa_m2.max()  # PCSA ratio to the reference (largest) segment
-    T, K = len(thresholds), problem.n
+    T = len(thresholds)
     F = np.tile(np.minimum(F0, fmax), (T, 1))
     off = np.tile(~able, (T, 1)) | (F >= fmax)
     ext = float(np.linalg.norm(problem.external_moment))
@@ -261,8 +261,7 @@ def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = 
     common = dict(total_loops=total, supplement_sweeps=sweeps,
                   thresholds_converged=int(sum(st == "converged" for st in runs.status)))
     if best is None:
-        t = int(np.argmin(np.linalg.norm(problem.residual(runs.forces.T.T) if False else
-                                         problem.external_moment + runs.forces @ problem.moment_arms, axis=1)))
+        t = int(np.argmin(np.linalg.norm(problem.external_moment + runs.forces @ problem.moment_arms, axis=1)))
         st = runs.status[t] if runs.status[t] != "converged" else "not_converged"
         return make_solution(problem, "asfe", st, runs.forces[t], stability, time.perf_counter() - t0, supplement=x,
                              threshold=float(p.thresholds[t]), loops=int(runs.loops[t]), stop_reason=runs.reason[t],

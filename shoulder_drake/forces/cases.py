@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..anatomy.frames import Pose
-from ..anatomy.model import Anatomy
 from .loads import Load, arm_weight, tangential_load, torque
 from .problem import ForceProblem
 from .results import ForceSolution

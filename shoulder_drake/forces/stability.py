@@ -121,13 +121,10 @@ class GeometricCriterion:
 
     def evaluate(self, glenoid: Glenoid, F_J: np.ndarray) -> StabilityEval:
         c, s, a, ratio, d = _ratio(glenoid, F_J)
-        F = np.asarray(F_J, float)
-        denom = F @ glenoid.normal
-        if denom >= 0:  # pulls away from the glenoid
+        if c <= 0:  # pulls away from the glenoid
             return StabilityEval(c, s, a, ratio, d, float("nan"), False)
-        t = (glenoid.bone_center_m @ glenoid.normal) / denom
-        hit = t * F - glenoid.bone_center_m
-        # Same convex cone as the QP constraints (points on the rim count as inside).
+        # The line through the head centre meets the glenoid plane (at distance
+        # D = |bone centre|) at D * shear / compression; same convex cone as the QP constraints (points on the rim count as inside).
         normals, h = self.halfspaces(glenoid)
         S = np.array([s, a]) / c
         return StabilityEval(c, s, a, ratio, d, float("nan"), bool(np.max(normals @ S - h) <= 1e-9))

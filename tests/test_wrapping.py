@@ -151,6 +151,7 @@ def test_moment_arm_equals_minus_dL_dtheta(anatomy, axis, poses):
     check = sd.moment_arm_identity(anatomy, poses, axis=axis, step_rad=np.radians(0.2))
     err, mid, pose = check.worst()
     assert err < 1e-3, f"worst {err * 1e3:.2f} mm for {mid} at {pose.degrees}"
+    assert check.transition.sum() <= 0.02 * check.transition.size, check.transitions()
 
 
 @pytest.mark.slow
@@ -163,6 +164,7 @@ def test_moment_arm_identity_fine_grid(anatomy, axis, poses):
     check = sd.moment_arm_identity(anatomy, poses, axis=axis, step_rad=np.radians(0.2))
     err, mid, pose = check.worst()
     assert err < 1e-3, f"worst {err * 1e3:.2f} mm for {mid} at {pose.degrees}"
+    assert check.transition.sum() <= 0.02 * check.transition.size, check.transitions()
 
 
 def _smoothness(anatomy, poses):
@@ -198,6 +200,16 @@ def test_smoothness_full_ranges(anatomy):
                   [sd.Pose.from_degrees(0, 0, g) for g in range(-60, 61)]):
         _, bad = _smoothness(anatomy, poses)
         assert len(bad) <= 0.02 * 27 * len(poses), bad
+
+
+def test_identity_check_flags_a_route_jump(anatomy):
+    """Swept from -60 deg in 5 deg steps, SSC1 hops between two routes of different length
+    within +-0.2 deg of -45 deg axial rotation (24 mm apparent error): the check flags it."""
+    poses = [sd.Pose.from_degrees(0, 0, g) for g in range(-60, -39, 5)]
+    check = sd.moment_arm_identity(anatomy, poses, axis="axial_rotation", muscles=["SSC1", "SSP1"])
+    assert check.transition[3, 0] and not check.transition[:, 1].any()
+    assert abs(check.error_m[3, 0]) > 5e-3  # what an unflagged check would have reported
+    assert check.worst()[0] < 1e-3
 
 
 def test_published_roles_at_low_elevation(anatomy):

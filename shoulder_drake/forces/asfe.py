@@ -104,6 +104,8 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     loops = np.zeros(T, np.int64)
     running = np.ones(T, bool)
     sm = np.sign(m)  # (K, 3)
+    m_pos, m_neg = np.maximum(m, 0.0), np.minimum(m, 0.0)
+    is_pos, is_neg = (m > 0).astype(float), (m < 0).astype(float)
     th = np.asarray(thresholds, float)[:, None]
     rows = np.arange(T)
 
@@ -140,7 +142,10 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
         mean_pot = (potential * opp_c).sum(1) / n_opp
         group_a = opp_c & (potential > th * mean_pot[:, None])
         sV = np.sign(V)  # (T, 3)
-        opp_all = np.all((sm[None] == -sV[:, None]) | ~sig[:, None], axis=2) & able  # (T, K)
+        # Group B: opposes every significant component (counted with two products).
+        sigf = sig.astype(float)
+        n_opp_all = (sigf * (sV < 0)) @ is_pos.T + (sigf * (sV > 0)) @ is_neg.T  # (T, K)
+        opp_all = (n_opp_all == sig.sum(1)[:, None]) & able
         active = (group_a | opp_all) & ~off
         active = np.where(active.any(1)[:, None], active, free)
         # Equ. 14, per component, then averaged (choices in the module docstring).
@@ -156,28 +161,24 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
         stop(~np.isfinite(fu) | (fu <= 0), "infeasible", "the active set cannot reduce the imbalance")
         fu = np.where(running & np.isfinite(fu) & (fu > 0), fu, 0.0)
         trial = active * R * fu[:, None]  # (T, K)
-        # Redistribution against antagonists (Equ. 16-19).
+        # Redistribution against antagonists (Equ. 16-19).  The moments on the
+        # positive and negative side of each axis are two matrix products.
         for _ in range(20):
-            contrib = trial[:, :, None] * m[None]  # (T, K, 3)
-            pro_mask = sm[None] == -sV[:, None]
-            anti_mask = sm[None] == sV[:, None]
-            P = np.abs((contrib * pro_mask).sum(1))  # (T, 3)
-            A = np.abs((contrib * anti_mask).sum(1))
+            Mp = trial @ m_pos
+            Mn = -(trial @ m_neg)
+            P = np.where(sV < 0, Mp, Mn)  # protagonists oppose V
+            A = np.where(sV < 0, Mn, Mp)
             bad = sig & (A >= P) & (A > 0) & (P > 0)
             bad[rows, c] = False
             if not bad.any():
                 break
-            factor = np.ones_like(trial)
-            for j in range(3):
-                bj = bad[:, j] & (c != j)
-                if not bj.any():
-                    continue
-                scale_j = p.redistribution_margin * P[bj, j] / A[bj, j]
-                anti_j = anti_mask[bj, :, j] & (trial[bj] > 0)
-                factor[bj] = np.where(anti_j, factor[bj] * scale_j[:, None], factor[bj])
-            if np.all(factor == 1.0):
+            # Antagonists of axis j (m_ij along V_j) get the factor of axis j;
+            # the product over axes is exp of a sum of logs, as two products.
+            L = np.log(np.where(bad, p.redistribution_margin * P / np.where(A > 0, A, 1.0), 1.0))  # (T, 3)
+            logf = (L * (sV > 0)) @ is_pos.T + (L * (sV < 0)) @ is_neg.T  # (T, K)
+            if not np.any(logf[trial > 0]):
                 break
-            trial *= factor
+            trial = np.where(trial > 0, trial * np.exp(logf), trial)
         step = p.shrink * trial
         stop(running & (step.max(1) <= 0), "infeasible", "redistribution left no force to apply")
         step[~running] = 0.0

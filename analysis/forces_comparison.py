@@ -47,17 +47,20 @@ def main(argv=None) -> int:
     pose30 = sd.Pose.from_degrees(0, 30, 0)
     paths30 = sd.wrap(a, pose30)
     rows = []
-    print(f"{'case':12} {'thesis N':>8} {'ASFE N':>7}  ASFE dominant segments (N)  |  thesis dominant")
+    print(f"{'case':12} {'thesis N':>8} {'ASFE N':>7} {'+ratio':>7}  ASFE dominant segments (N)  |  thesis dominant")
     for case, (action, thesis_N, thesis_dom) in THESIS_CASES.items():
         prob = ForceProblem.from_paths(a, paths30, worked_case_load(case, pose30))
         for method in METHODS:
             for stab in ("none", "ratio"):
                 s = summarize(prob, solve_forces(prob, method, stab), case, stab)
                 rows.append(s)
+                if method == "asfe" and stab == "none":
+                    plain = s
                 if method == "asfe" and stab == "ratio":
-                    print(f"{case:12} {thesis_N:8.0f} {s.joint_reaction_N:7.0f}  {s.dominant:40} | {thesis_dom}"
-                          f"{'' if s.status == 'converged' else '  [' + s.status + ']'}"
-                          f"{'' if s.rc_supplement == 0 else f'  RC {100 * s.rc_supplement:.0f} %'}")
+                    print(f"{case:12} {thesis_N:8.0f} {plain.joint_reaction_N:7.0f} {s.joint_reaction_N:7.0f}  "
+                          f"{plain.dominant:40} | {thesis_dom}"
+                          f"{'' if plain.status == 'converged' else '  [' + plain.status + ']'}"
+                          f"{'' if s.rc_supplement == 0 else f'  (+ratio: RC {100 * s.rc_supplement:.0f} %)'}")
     with open(args.out / "forces_worked_cases.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(FIELDS)

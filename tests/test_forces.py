@@ -204,6 +204,20 @@ def test_asfe_records_its_choices(anatomy, sweep):
     assert s.rotator_cuff_supplement_fraction >= 0.0
 
 
+@pytest.mark.parametrize("k", [1, 3, 5])
+def test_compiled_asfe_equals_the_numpy_reference(anatomy, sweep, k):
+    import importlib
+
+    AS = importlib.import_module("shoulder_drake.forces.asfe")
+    prob = ForceProblem.from_paths(anatomy, sweep[k], arm_weight(sweep[k].pose))
+    p = AS.ASFEParameters()
+    fast = AS._runs(prob, np.array(p.thresholds), np.zeros(prob.n), p)
+    ref = AS._runs_numpy(prob, np.array(p.thresholds), np.zeros(prob.n), p)
+    assert fast.status == ref.status
+    assert np.array_equal(fast.loops, ref.loops)
+    assert np.allclose(fast.forces, ref.forces, rtol=0, atol=1e-9)
+
+
 def test_force_at_point_moment():
     load = force_at([0.0, 10.0, 0.0], [0.0, 0.0, -0.3])
     assert np.allclose(load.moment_J(sd.Pose()), np.cross([0, 0, -0.3], [0, 10.0, 0]))

@@ -52,6 +52,9 @@ Outer loops:
   x raised by ``supplement_step`` up to ``supplement_max``, and the sweep
   is rerun; the first stable solution is returned with x recorded.  If none
   is stable, the last balanced one is returned with ``stable = False``.
+
+The main loop runs compiled (``_asfe_kernel.run_one``, numba); the numpy
+version :func:`_runs_numpy` is the readable reference and the test oracle.
 """
 
 from __future__ import annotations
@@ -72,8 +75,8 @@ class ASFEParameters:
     thresholds: tuple[float, ...] = tuple(np.round(np.arange(0.2, 1.4001, 0.1), 10))
     shrink: float = 0.05
     tolerance: float = 1e-3
-    max_loops: int = 3000
-    stall_loops: int = 200
+    max_loops: int = 2000
+    stall_loops: int = 100
     redistribution_margin: float = 0.9
     supplement_step: float = 0.01
     supplement_max: float = 0.5
@@ -87,8 +90,12 @@ class _Runs:
     reason: list[str]
 
 
-def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
-    """All threshold runs at once, in lockstep (arrays (T, K)); each stops on its own."""
+def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
+    """All threshold runs at once, in lockstep (arrays (T, K)); each stops on its own.
+
+    The reference implementation in numpy; :func:`_runs` uses the compiled
+    kernel, which performs the same steps.
+    """
     m = problem.moment_arms  # (K, 3)
     fmax = problem.fmax_N
     able = problem.enabled & (fmax > 0)
@@ -192,6 +199,28 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     return _Runs(F, status, loops, reason)
 
 
+def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
+    """All threshold runs with the compiled kernel (same steps as :func:`_runs_numpy`)."""
+    from ._asfe_kernel import REASONS, run_one
+
+    m = np.ascontiguousarray(problem.moment_arms, dtype=float)
+    fmax = np.ascontiguousarray(problem.fmax_N, dtype=float)
+    able = problem.enabled & (fmax > 0)
+    R = problem.pcsa_m2 / problem.pcsa_m2.max()
+    ext = float(np.linalg.norm(problem.external_moment))
+    tol = p.tolerance * max(ext, 1e-12)
+    forces, status, loops, reason = [], [], [], []
+    for th in thresholds:
+        F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment, float),
+                             np.asarray(F0, float), float(th), p.shrink, tol, p.max_loops, p.stall_loops,
+                             p.redistribution_margin)
+        forces.append(F)
+        status.append("converged" if code == 0 else "infeasible" if code <= 4 else "not_converged")
+        loops.append(n)
+        reason.append(f"|V| <= tolerance {tol:.3g} N m ({p.tolerance:g} of |M_ext|)" if code == 0 else REASONS[code])
+    return _Runs(np.array(forces), status, np.array(loops, np.int64), reason)
+
+
 def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters):
     """Run the threshold sweep; (best index or None, runs).  Best = converged with the smallest resultant."""
     runs = _runs(problem, np.asarray(p.thresholds, float), F0, p)
@@ -230,35 +259,19 @@ def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = 
     x = 0.0
     rc = problem.rotator_cuff & problem.enabled
     if best is not None and stability is not None and problem.glenoid is not None and rc.any():
-        def stable_at(level: float):
+        ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J(runs.forces[best]))
+        n_steps = int(round(p.supplement_max / p.supplement_step))
+        k = 0
+        while not ev.stable and k < n_steps:  # raise the ground level step by step (thesis)
+            k += 1
+            level = k * p.supplement_step
             cand, cr = _sweep(problem, np.where(rc, level * problem.fmax_N, 0.0), p)
-            ok = cand is not None and stability.evaluate(problem.glenoid,
-                                                         problem.joint_reaction_J(cr.forces[cand])).stable
-            return ok, cand, cr
-
-        if not stability.evaluate(problem.glenoid, problem.joint_reaction_J(runs.forces[best])).stable:
-            # The thesis raises x step by step; stability improves with x, so the
-            # smallest stable grid level is found by bisection on the same grid.
-            n_steps = int(round(p.supplement_max / p.supplement_step))
-            lo, hi = 0, None
-            ok, cand, cr = stable_at(n_steps * p.supplement_step)
             sweeps += 1
             total += int(cr.loops.sum())
-            if ok:
-                hi, hi_res = n_steps, (cand, cr)
-                while hi - lo > 1:
-                    mid = (lo + hi) // 2
-                    ok, cand, cr = stable_at(mid * p.supplement_step)
-                    sweeps += 1
-                    total += int(cr.loops.sum())
-                    if ok:
-                        hi, hi_res = mid, (cand, cr)
-                    else:
-                        lo = mid
-                best, runs = hi_res
-                x = hi * p.supplement_step
-            elif cand is not None:  # never stable: report the fully supplemented balanced solution
-                best, runs, x = cand, cr, n_steps * p.supplement_step
+            if cand is None:
+                continue
+            best, runs, x = cand, cr, level
+            ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J(runs.forces[best]))
     common = dict(total_loops=total, supplement_sweeps=sweeps,
                   thresholds_converged=int(sum(st == "converged" for st in runs.status)))
     if best is None:

@@ -36,3 +36,39 @@ def test_anatomy_bad_mesh(capsys, tmp_path):
 def test_bad_vector_argument():
     with pytest.raises(SystemExit):
         main(["anatomy", "--scapula-joint-center-m", "1,2"])
+
+
+def test_paths_json(capsys):
+    assert main(["paths", "--elevation-deg", "30", "--muscles", "SSP1,DEL3", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert [s["id"] for s in d["segments"]] == ["SSP1", "DEL3"]
+    s = d["segments"][0]
+    for key in ("length_m", "moment_arm_m", "line_of_action", "contact_bodies", "min_clearance_m"):
+        assert key in s
+    assert set(s["moment_arm_m"]) == {"elevation", "plane_of_elevation", "axial_rotation"}
+    assert s["moment_arm_m"]["elevation"] > 0.01  # supraspinatus abducts
+    assert "wall_time_s" in d
+
+
+def test_paths_bad_pose(capsys):
+    assert main(["paths", "--elevation-deg", "200"]) == 2
+    assert "elevation" in capsys.readouterr().err
+
+
+def test_forces_json_and_infeasible_exit_code(capsys):
+    assert main(["forces", "--method", "sum-activation2", "--stability", "ratio", "--elevation-deg", "30",
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for key in ("method", "status", "forces_N", "joint_reaction_N", "joint_reaction_magnitude_N", "stability_ratio",
+                "stable", "rotator_cuff_supplement_fraction", "residual_moment_Nm", "wall_time_s"):
+        assert key in d
+    assert d["status"] == "optimal" and len(d["forces_N"]) == 27
+    assert main(["forces", "--method", "asfe", "--torque-Nm", "0,0,400", "--frame", "joint", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "infeasible"
+
+
+def test_forces_disable(capsys):
+    assert main(["forces", "--method", "sum-force2", "--elevation-deg", "30", "--disable", "SSP1,SSP2",
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["forces_N"]["SSP1"] == 0.0 and d["forces_N"]["SSP2"] == 0.0

@@ -258,3 +258,11 @@ def test_fields_are_cached_on_disk(anatomy, tmp_path, monkeypatch, capsys):
 
 def test_wrapper_is_reused(anatomy):
     assert get_wrapper(anatomy) is get_wrapper(anatomy)
+
+
+def test_mesh_with_large_holes_is_refused():
+    s = trimesh.creation.icosphere(3, radius=0.02)
+    keep = s.triangles_center[:, 2] < 0.005  # an open bowl: inside/outside is meaningless
+    bowl = BoneMesh.build("bowl", s.vertices, s.faces[keep], "analytic", "bowl", subdivisions=0)
+    with pytest.raises(sd.ModelError, match="holes"):
+        build_field(bowl, use_cache=False)

@@ -53,6 +53,10 @@ Outer loops:
   is rerun; the first stable solution is returned with x recorded.  If none
   is stable, the last balanced one is returned with ``stable = False``.
 
+If no threshold run converges, the result is ``infeasible`` only when an
+exact LP confirms that no forces within their bounds balance the load;
+otherwise ASFE itself failed and the result is ``not_converged``.
+
 The main loop runs compiled (``_asfe_kernel.run_one``, numba); the numpy
 version :func:`_runs_numpy` is the readable reference and the test oracle.
 """
@@ -275,11 +279,18 @@ def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = 
     common = dict(total_loops=total, supplement_sweeps=sweeps,
                   thresholds_converged=int(sum(st == "converged" for st in runs.status)))
     if best is None:
+        from .criteria import balance_feasible
+
         t = int(np.argmin(np.linalg.norm(problem.external_moment + runs.forces @ problem.moment_arms, axis=1)))
-        st = runs.status[t] if runs.status[t] != "converged" else "not_converged"
+        # Tell "no muscle set can balance this load" (an exact LP) from ASFE
+        # itself failing on a load that some forces could balance.
+        if balance_feasible(problem):
+            st, why = "not_converged", f"ASFE did not balance a feasible load: {runs.reason[t]}"
+        else:
+            st, why = "infeasible", "no forces within 0..Fmax balance the external moment (LP certificate)"
         return make_solution(problem, "asfe", st, runs.forces[t], stability, time.perf_counter() - t0, supplement=x,
-                             threshold=float(p.thresholds[t]), loops=int(runs.loops[t]), stop_reason=runs.reason[t],
-                             **common)
+                             threshold=float(p.thresholds[t]), loops=int(runs.loops[t]), stop_reason=why,
+                             asfe_reason=runs.reason[t], **common)
     return make_solution(problem, "asfe", "converged", runs.forces[best], stability, time.perf_counter() - t0,
                          supplement=x, threshold=float(p.thresholds[best]), loops=int(runs.loops[best]),
                          stop_reason=runs.reason[best], **common)

@@ -157,6 +157,16 @@ def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=N
                          polish=int(res.info.status_polish))
 
 
+def balance_feasible(problem: ForceProblem) -> bool:
+    """Can any forces 0 <= F <= Fmax balance the external moment?  (An exact LP, HiGHS.)"""
+    from scipy.optimize import linprog
+
+    fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
+    res = linprog(np.zeros(problem.n), A_eq=problem.moment_arms.T, b_eq=-problem.external_moment,
+                  bounds=list(zip(np.zeros(problem.n), fmax)), method="highs")
+    return res.status == 0
+
+
 def _min_max_lp(problem: ForceProblem, scale: float, fmax: np.ndarray, pcsa: np.ndarray, stab):
     """x (K,) of min t s.t. x_i <= t pcsa_i (x = F / scale), moments, bounds, stability, by HiGHS."""
     from scipy.optimize import linprog
@@ -178,4 +188,4 @@ def _min_max_lp(problem: ForceProblem, scale: float, fmax: np.ndarray, pcsa: np.
     return None, "infeasible" if res.status == 2 else f"linprog status {res.status}: {res.message}"
 
 
-__all__ = ["solve_qp", "QP_METHODS"]
+__all__ = ["solve_qp", "QP_METHODS", "balance_feasible"]

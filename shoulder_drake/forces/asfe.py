@@ -114,7 +114,6 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
     reason = [""] * T
     loops = np.zeros(T, np.int64)
     running = np.ones(T, bool)
-    sm = np.sign(m)  # (K, 3)
     m_pos, m_neg = np.maximum(m, 0.0), np.minimum(m, 0.0)
     is_pos, is_neg = (m > 0).astype(float), (m < 0).astype(float)
     th = np.asarray(thresholds, float)[:, None]

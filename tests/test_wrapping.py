@@ -266,3 +266,33 @@ def test_mesh_with_large_holes_is_refused():
     bowl = BoneMesh.build("bowl", s.vertices, s.faces[keep], "analytic", "bowl", subdivisions=0)
     with pytest.raises(sd.ModelError, match="holes"):
         build_field(bowl, use_cache=False)
+
+
+def test_initial_directions_choose_the_side(rest):
+    """SSC starts anteriorly (+Y), ISP/TMIN posteriorly: their rest paths go round those sides of the head."""
+    for mid in ("SSC1", "SSC2"):
+        assert rest[mid].points[1:-1, 1].max() > 0.015, mid
+    for mid in ("ISP1", "ISP2", "TMIN1"):
+        assert rest[mid].points[1:-1, 1].min() < -0.015, mid
+    assert rest["SSP1"].points[1:-1, 2].max() > 0.02  # over the top of the head
+
+
+def test_attachment_inside_a_bone_is_reported(tmp_path, anatomy):
+    import csv
+
+    from shoulder_drake.anatomy.muscles import default_muscle_table_path
+
+    with default_muscle_table_path().open() as fh:
+        r = csv.DictReader(fh)
+        cols = r.fieldnames
+        rows = [row for row in r if row["id"] in ("LAT1", "SSP1")]
+    rows[1]["org_x"], rows[1]["org_y"], rows[1]["org_z"] = "0.0", "0.0", "0.01"  # LAT1 origin in the head
+    p = tmp_path / "bad.csv"
+    with p.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    a = sd.load_anatomy(muscle_table=p)
+    res = sd.wrap(a, sd.Pose())
+    assert any("LAT1" in w_ and "inside the humerus" in w_ for w_ in res.warnings)
+    assert not any("SSP1" in w_ for w_ in res.warnings)

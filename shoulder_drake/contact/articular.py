@@ -1,0 +1,234 @@
+"""Articular geometry of the glenohumeral joint as tetrahedral meshes (no pydrake).
+
+Head: the fitted head sphere (radius R_h, centre = J's origin at rest),
+rigid in the contact model.
+
+Glenoid cartilage (SPEC §5): its articular surface is a sphere of radius
+R_s = R_h + ``mismatch_m`` (conformity) that touches the head at the
+glenoid's articular centre -R_h n; so its centre is (R_s - R_h) n.  The
+cartilage is the shell between R_s and R_s + ``cartilage_thickness_m``
+(1.3 mm, the thesis's central clearance), bounded by the glenoid rim
+outline (central projection from the sphere centre), meshed in
+``layers`` layers of prisms split into tetrahedra, so the mesh has
+interior vertices and Drake's pressure field is non-zero inside it.
+
+Labrum: a band of the same socket sphere continuing the cartilage beyond
+the rim by ``labrum_width_m`` (along the surface), ``labrum_thickness_m``
+thick, with its own modulus: it deepens the socket, which is how it adds
+stability.  A sector can be removed (``labrum_gap_deg``), the glenoid can be
+re-oriented (``version_rad``, ``inclination_rad``) and an anterior bone
+defect removes a rim sector to a depth (``defect_depth_m``).
+
+Hydroelastic modulus (elastic foundation).  Drake's compliant pressure is
+p = E_h e with e the normalised depth (0 on the surface, 1 at the deepest
+vertex, here the bone side at depth t).  A thin layer of thickness t,
+bonded to rigid bone and compressed by a rigid indenter by d << t, is in
+confined (uniaxial-strain) compression: p = M d / t with the constrained
+(P-wave) modulus M = E (1 - nu) / ((1 + nu)(1 - 2 nu)).  Matching p = E_h d/t
+gives E_h = M: 21.4 MPa for cartilage (E 10 MPa, nu 0.4) and 150 MPa for
+the labrum (E 70 MPa, nu 0.4).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+from ..anatomy.glenoid import Glenoid
+from ..anatomy.frames import rot_y, rot_z
+from ..errors import InputError
+
+
+def foundation_modulus(E: float, nu: float) -> float:
+    """Constrained modulus E (1 - nu) / ((1 + nu)(1 - 2 nu)), Pa (module docstring)."""
+    if not 0 <= nu < 0.5:
+        raise InputError(f"nu must lie in [0, 0.5), given {nu}.")
+    return E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+
+
+@dataclass(frozen=True)
+class ArticularParameters:
+    """Geometry and material of the articular model (SI units)."""
+
+    mismatch_m: float = 0.5e-3
+    cartilage_thickness_m: float = 1.3e-3
+    cartilage_E_Pa: float = 10e6
+    labrum_E_Pa: float = 70e6
+    nu: float = 0.4
+    labrum: bool = True
+    labrum_width_m: float = 3e-3
+    labrum_thickness_m: float = 2e-3
+    labrum_gap_deg: tuple[float, float] | None = None  # (from, to) in the glenoid plane, 0 = superior
+    version_rad: float = 0.0
+    inclination_rad: float = 0.0
+    defect_center_deg: float = 90.0  # anterior
+    defect_half_width_deg: float = 0.0
+    defect_depth_m: float = 0.0
+    layers: int = 3
+    spacing_m: float = 1.5e-3
+
+    def key(self) -> str:
+        return hashlib.sha256(repr(self).encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True, eq=False)
+class TetMesh:
+    """A tetrahedral mesh in J: vertices (n, 3) m, tets (t, 4) int (positive orientation)."""
+
+    vertices: np.ndarray
+    tets: np.ndarray
+    name: str = ""
+
+    def write_vtk(self, path: Path) -> Path:
+        """Legacy ASCII VTK unstructured grid (the format Drake reads for volume meshes)."""
+        lines = ["# vtk DataFile Version 3.0", self.name or "mesh", "ASCII", "DATASET UNSTRUCTURED_GRID",
+                 f"POINTS {len(self.vertices)} double"]
+        lines += [f"{x:.12g} {y:.12g} {z:.12g}" for x, y, z in self.vertices]
+        lines.append(f"CELLS {len(self.tets)} {5 * len(self.tets)}")
+        lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in self.tets]
+        lines.append(f"CELL_TYPES {len(self.tets)}")
+        lines += ["10"] * len(self.tets)
+        path.write_text("\n".join(lines) + "\n")
+        return path
+
+
+def _orient(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    a, b, c, d = (V[T[:, k]] for k in range(4))
+    vol = np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a)
+    T = T.copy()
+    T[vol < 0] = T[vol < 0][:, [0, 2, 1, 3]]
+    # Drop slivers (from near-collinear boundary triangles): Drake refuses flat tetrahedra.
+    return T[np.abs(vol) > 1e-3 * np.median(np.abs(vol))]
+
+
+def _extrude(points2d_dirs: np.ndarray, tris: np.ndarray, center: np.ndarray, r0: float, thickness: float,
+             layers: int, name: str) -> TetMesh:
+    """Radial extrusion of a triangulated patch of directions into prisms, then tetrahedra."""
+    n = len(points2d_dirs)
+    V = np.concatenate([center + (r0 + thickness * k / layers) * points2d_dirs for k in range(layers + 1)])
+    tets = []
+    for k in range(layers):
+        lo, hi = k * n, (k + 1) * n
+        for tri in tris:
+            # Split each prism by the vertex-index rule (the smallest index first), which
+            # makes neighbouring prisms agree on their shared quad diagonals.
+            a, b, c = sorted(tri)
+            A, B, C = a + lo, b + lo, c + lo
+            A2, B2, C2 = a + hi, b + hi, c + hi
+            tets += [(A, B, C, C2), (A, B, C2, B2), (A, B2, C2, A2)]
+    return TetMesh(V, _orient(V, np.array(tets)), name)
+
+
+def _patch(outline2d: np.ndarray, spacing: float, keep) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulated 2-D points inside a polygon (grid + boundary), filtered by ``keep(points)``."""
+    from matplotlib.path import Path as MplPath
+
+    poly = MplPath(outline2d)
+    lo, hi = outline2d.min(0), outline2d.max(0)
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + spacing, spacing), np.arange(lo[1], hi[1] + spacing, spacing))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    inside = grid[poly.contains_points(grid, radius=-0.3 * spacing)]
+    # Boundary points every ~spacing along the outline.
+    seg = np.diff(np.vstack([outline2d, outline2d[:1]]), axis=0)
+    bnd = []
+    for p0, d in zip(outline2d, seg):
+        k = max(1, int(np.ceil(np.linalg.norm(d) / spacing)))
+        bnd += [p0 + d * t for t in np.arange(k) / k]
+    bnd = np.array(bnd)
+    # Grid points too close to the boundary make slivers.
+    far = np.min(np.linalg.norm(inside[:, None] - bnd[None], axis=2), axis=1) > 0.5 * spacing
+    pts = np.vstack([inside[far], bnd])
+    tri = Delaunay(pts).simplices
+    cen = pts[tri].mean(1)
+    ok = poly.contains_points(cen) & keep(cen)
+    return pts, tri[ok]
+
+
+@dataclass(frozen=True, eq=False)
+class ArticularModel:
+    """Meshes and frames of one articular geometry (all in J at rest)."""
+
+    params: ArticularParameters
+    head_radius_m: float
+    normal: np.ndarray
+    superior: np.ndarray
+    anterior: np.ndarray
+    socket_center_m: np.ndarray
+    socket_radius_m: float
+    cartilage: TetMesh
+    labrum: TetMesh | None
+    cartilage_modulus_Pa: float
+    labrum_modulus_Pa: float
+    outline_2d: np.ndarray = field(repr=False)
+
+    def glenoid_frame(self) -> np.ndarray:
+        """(3, 3) rows n, s, a (after version / inclination changes)."""
+        return np.vstack([self.normal, self.superior, self.anterior])
+
+
+def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParameters | None = None
+                    ) -> ArticularModel:
+    """Generate the glenoid cartilage and labrum meshes for a glenoid and head (module docstring)."""
+    p = params or ArticularParameters()
+    if p.mismatch_m < 0 or p.cartilage_thickness_m <= 0 or p.layers < 2:
+        raise InputError(f"need mismatch_m >= 0, cartilage_thickness_m > 0 and layers >= 2, given {p}.")
+    # Re-orient the glenoid: version about the superior axis, inclination about the anterior axis.
+    R = rot_z(p.version_rad) @ rot_y(-p.inclination_rad)
+    n, s, a = (R @ glenoid.normal, R @ glenoid.superior, R @ glenoid.anterior)
+    R_h = head_radius
+    R_s = R_h + p.mismatch_m
+    center = (R_s - R_h) * n
+    D = R_h + glenoid.clearance_m  # the outline's plane distance, as in Glenoid
+    outline = glenoid.outline_2d()  # (s, a) about the bone centre, m
+    ang = np.degrees(np.arctan2(outline[:, 1], outline[:, 0])) % 360
+
+    def directions(uv: np.ndarray) -> np.ndarray:
+        # Central projection from the head centre of plane points -D n + u s + v a onto the socket.
+        X = -D * n + uv[:, :1] * s + uv[:, 1:2] * a - center
+        return X / np.linalg.norm(X, axis=1)[:, None]
+
+    def in_defect(uv: np.ndarray) -> np.ndarray:
+        if p.defect_depth_m <= 0 or p.defect_half_width_deg <= 0:
+            return np.zeros(len(uv), bool)
+        th = np.degrees(np.arctan2(uv[:, 1], uv[:, 0])) % 360
+        dth = (th - p.defect_center_deg + 180) % 360 - 180
+        rim_r = np.interp(th, np.r_[np.sort(ang), np.sort(ang)[0] + 360],
+                          np.r_[np.linalg.norm(outline, axis=1)[np.argsort(ang)],
+                                np.linalg.norm(outline, axis=1)[np.argsort(ang)][0]])
+        return (np.abs(dth) < p.defect_half_width_deg) & (np.linalg.norm(uv, axis=1) > rim_r - p.defect_depth_m)
+
+    pts, tris = _patch(outline, p.spacing_m, lambda c: ~in_defect(c))
+    cart = _extrude(directions(pts), tris, center, R_s, p.cartilage_thickness_m, p.layers, "glenoid_cartilage")
+    lab = None
+    if p.labrum:
+        # A band beyond the rim: the outline scaled outwards by the labrum width (in the plane,
+        # converted from arc length on the socket at the rim's distance).
+        scale = 1 + p.labrum_width_m / max(np.linalg.norm(outline, axis=1).mean(), 1e-6)
+        outer = outline * scale
+        ring = np.vstack([outer, outline[::-1]])
+
+        def keep(c: np.ndarray) -> np.ndarray:
+            ok = ~in_defect(c)
+            if p.labrum_gap_deg is not None:
+                th = np.degrees(np.arctan2(c[:, 1], c[:, 0])) % 360
+                lo, hi = (x % 360 for x in p.labrum_gap_deg)
+                gap = (th >= lo) & (th <= hi) if lo <= hi else (th >= lo) | (th <= hi)
+                ok &= ~gap
+            return ok
+
+        from matplotlib.path import Path as MplPath
+
+        inner_poly = MplPath(outline)
+        lp, lt = _patch(outer, p.spacing_m, lambda c: ~inner_poly.contains_points(c) & keep(c))
+        del ring
+        if len(lt):
+            lab = _extrude(directions(lp), lt, center, R_s, p.labrum_thickness_m, p.layers, "labrum")
+    return ArticularModel(p, R_h, n, s, a, center, R_s, cart, lab, foundation_modulus(p.cartilage_E_Pa, p.nu),
+                          foundation_modulus(p.labrum_E_Pa, p.nu), outline)
+
+
+__all__ = ["ArticularParameters", "ArticularModel", "TetMesh", "build_articular", "foundation_modulus"]

@@ -20,7 +20,8 @@ def test_articular_meshes_are_valid(anatomy):
         a, b, c, d = (V[T[:, k]] for k in range(4))
         assert (np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) > 0).all()
         r = np.linalg.norm(V - m.socket_center_m, axis=1)
-        assert r.min() == pytest.approx(m.socket_radius_m, abs=1e-9)
+        assert r.min() == pytest.approx(m.socket_radius_m - (m.params.labrum_height_m if mesh is m.labrum else 0),
+                                        abs=1e-9)
         assert r.max() == pytest.approx(m.socket_radius_m + t, abs=1e-9)
         assert len(np.unique(np.round(r, 9))) >= 3  # interior layers exist
     # The articular surface touches the head at the glenoid centre only (conformity mismatch).

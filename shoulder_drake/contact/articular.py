@@ -12,10 +12,11 @@ outline (central projection from the sphere centre), meshed in
 ``layers`` layers of prisms split into tetrahedra, so the mesh has
 interior vertices and Drake's pressure field is non-zero inside it.
 
-Labrum: a band of the same socket sphere continuing the cartilage beyond
-the rim by ``labrum_width_m`` (along the surface), ``labrum_thickness_m``
-thick, with its own modulus: it deepens the socket, which is how it adds
-stability.  A sector can be removed (``labrum_gap_deg``), the glenoid can be
+Labrum: a band continuing the cartilage beyond the rim by
+``labrum_width_m``, ``labrum_thickness_m`` thick below the socket sphere,
+whose articular face rises towards the head by up to ``labrum_height_m``
+at its outer edge (a wedge), with its own modulus: it deepens the socket,
+which is how it adds stability.  A sector can be removed (``labrum_gap_deg``), the glenoid can be
 re-oriented (``version_rad``, ``inclination_rad``) and an anterior bone
 defect removes a rim sector to a depth (``defect_depth_m``).
 
@@ -62,14 +63,15 @@ class ArticularParameters:
     labrum: bool = True
     labrum_width_m: float = 3e-3
     labrum_thickness_m: float = 2e-3
+    labrum_height_m: float = 1.0e-3
     labrum_gap_deg: tuple[float, float] | None = None  # (from, to) in the glenoid plane, 0 = superior
     version_rad: float = 0.0
     inclination_rad: float = 0.0
     defect_center_deg: float = 90.0  # anterior
     defect_half_width_deg: float = 0.0
     defect_depth_m: float = 0.0
-    layers: int = 3
-    spacing_m: float = 1.5e-3
+    layers: int = 2
+    spacing_m: float = 2.0e-3
 
     def key(self) -> str:
         return hashlib.sha256(repr(self).encode()).hexdigest()[:16]
@@ -105,11 +107,16 @@ def _orient(V: np.ndarray, T: np.ndarray) -> np.ndarray:
     return T[np.abs(vol) > 1e-3 * np.median(np.abs(vol))]
 
 
-def _extrude(points2d_dirs: np.ndarray, tris: np.ndarray, center: np.ndarray, r0: float, thickness: float,
+def _extrude(points2d_dirs: np.ndarray, tris: np.ndarray, center: np.ndarray, r0, thickness,
              layers: int, name: str) -> TetMesh:
-    """Radial extrusion of a triangulated patch of directions into prisms, then tetrahedra."""
+    """Radial extrusion of a triangulated patch of directions into prisms, then tetrahedra.
+
+    ``r0`` (inner radius) and ``thickness`` may be scalars or per-point arrays.
+    """
     n = len(points2d_dirs)
-    V = np.concatenate([center + (r0 + thickness * k / layers) * points2d_dirs for k in range(layers + 1)])
+    r0 = np.broadcast_to(np.asarray(r0, float), (n,))[:, None]
+    t = np.broadcast_to(np.asarray(thickness, float), (n,))[:, None]
+    V = np.concatenate([center + (r0 + t * k / layers) * points2d_dirs for k in range(layers + 1)])
     tets = []
     for k in range(layers):
         lo, hi = k * n, (k + 1) * n
@@ -226,7 +233,14 @@ def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParam
         lp, lt = _patch(outer, p.spacing_m, lambda c: ~inner_poly.contains_points(c) & keep(c))
         del ring
         if len(lt):
-            lab = _extrude(directions(lp), lt, center, R_s, p.labrum_thickness_m, p.layers, "labrum")
+            # Wedge: the articular face rises towards the head by up to labrum_height_m at the outer edge.
+            th = np.degrees(np.arctan2(lp[:, 1], lp[:, 0])) % 360
+            order = np.argsort(ang)
+            rim_r = np.interp(th, np.r_[ang[order], ang[order][0] + 360],
+                              np.r_[np.linalg.norm(outline, axis=1)[order], np.linalg.norm(outline, axis=1)[order][0]])
+            frac = np.clip((np.linalg.norm(lp, axis=1) - rim_r) / np.maximum((scale - 1) * rim_r, 1e-9), 0.0, 1.0)
+            r_in = R_s - p.labrum_height_m * frac
+            lab = _extrude(directions(lp), lt, center, r_in, (R_s + p.labrum_thickness_m) - r_in, p.layers, "labrum")
     return ArticularModel(p, R_h, n, s, a, center, R_s, cart, lab, foundation_modulus(p.cartilage_E_Pa, p.nu),
                           foundation_modulus(p.labrum_E_Pa, p.nu), outline)
 

@@ -60,8 +60,15 @@ class ContactPlant:
         return 1.0 if body_M.index() == self.humerus.index() else -1.0
 
 
-def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None) -> ContactPlant:
-    """Build the contact plant for an anatomy and articular parameters (meshes cached on disk)."""
+def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
+                head_resolution_m: float = 2.5e-3) -> ContactPlant:
+    """Build the contact plant for an anatomy and articular parameters (meshes cached on disk).
+
+    ``head_resolution_m`` is the resolution hint of the rigid head sphere's
+    surface mesh (Drake tessellates it); the contact surface is the head mesh
+    clipped by the cartilage tetrahedra, so this sets the cost of a contact
+    evaluation.
+    """
     from pydrake.geometry import (
         AddCompliantHydroelasticProperties, AddRigidHydroelasticProperties, Mesh, ProximityProperties, Sphere,
     )
@@ -81,7 +88,7 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None) -> 
     scapula = plant.GetBodyByName("scapula")
     humerus = plant.GetBodyByName("humerus")
     props = ProximityProperties()
-    AddRigidHydroelasticProperties(art.params.spacing_m, props)
+    AddRigidHydroelasticProperties(head_resolution_m, props)
     plant.RegisterCollisionGeometry(humerus, RigidTransform(), Sphere(art.head_radius_m), "head", props)
     for mesh, E, name in ((art.cartilage, art.cartilage_modulus_Pa, "glenoid_cartilage"),
                           (art.labrum, art.labrum_modulus_Pa, "labrum")):

@@ -54,3 +54,71 @@ def test_plant_contact_force_pushes_the_head_out(anatomy):
     cp.set_pose(np.eye(3), 2e-3 * n)  # pulled off the glenoid
     F, infos = cp.contact()
     assert np.allclose(F, 0.0) and not infos
+
+
+@pytest.fixture(scope="module")
+def plant(anatomy):
+    pytest.importorskip("pydrake")
+    from shoulder_drake.contact.plant import build_plant
+
+    return build_plant(anatomy)
+
+
+def test_equilibrium_balances_the_load(plant):
+    from shoulder_drake.contact.equilibrium import solve_equilibrium
+
+    n, s = plant.articular.normal, plant.articular.superior
+    F = -400 * n + 60 * s
+    e = solve_equilibrium(plant, np.eye(3), F)
+    assert e.status == "converged"
+    assert e.residual_N <= 1e-3 * np.linalg.norm(F) + 1e-9
+    assert np.allclose(e.contact_force_J, -F, atol=0.5)
+    assert e.translation_mm[0] > 0  # a superior shear moves the head superiorly
+    assert e.contact_area_m2 > 0 and e.peak_pressure_Pa >= e.mean_pressure_Pa > 0
+    warm = solve_equilibrium(plant, np.eye(3), F * 1.01, p0=e.translation_J, J0=e.jacobian)
+    assert warm.status == "converged" and warm.evaluations < e.evaluations
+
+
+def test_equilibrium_failures_are_explicit(plant):
+    from shoulder_drake.contact.equilibrium import solve_equilibrium
+
+    n, a = plant.articular.normal, plant.articular.anterior
+    assert solve_equilibrium(plant, np.eye(3), 50 * n).status == "no_contact"  # pulls the head away
+    e = solve_equilibrium(plant, np.eye(3), -50 * n + 60 * a)  # shear/compression 1.2: beyond any ratio
+    assert e.status in ("dislocated", "not_converged")
+
+
+def test_stability_ratios_in_the_reference_bands(anatomy, plant):
+    from shoulder_drake.contact.articular import ArticularParameters
+    from shoulder_drake.contact.plant import build_plant
+    from shoulder_drake.contact.stability import stability_ratios
+
+    main4 = (0, 90, 180, 270)  # superior, anterior, inferior, posterior
+    r = stability_ratios(plant, angles_deg=main4, processes=2)
+    sup, ant, inf, post = r.ratios
+    assert 0.30 <= ant <= 0.40 and 0.30 <= post <= 0.40
+    assert min(sup, inf) > max(ant, post) and max(sup, inf) <= 0.65
+    bare = stability_ratios(build_plant(anatomy, ArticularParameters(labrum=False)), angles_deg=main4,
+                            processes=2)
+    drop = 1 - bare.ratios / r.ratios
+    assert np.all((drop >= 0.14) & (drop <= 0.31)), drop
+
+
+def test_anterior_defects_lower_anterior_stability(anatomy, plant):
+    from shoulder_drake.contact.articular import ArticularParameters
+    from shoulder_drake.contact.plant import build_plant
+    from shoulder_drake.contact.stability import displacement_ratio
+
+    intact = displacement_ratio(plant, np.pi / 2)[0]
+    gap = displacement_ratio(build_plant(anatomy, ArticularParameters(labrum_gap_deg=(45, 135))), np.pi / 2)[0]
+    bone = displacement_ratio(build_plant(anatomy, ArticularParameters(defect_half_width_deg=35,
+                                                                       defect_depth_m=4e-3)), np.pi / 2)[0]
+    assert gap < intact - 0.02 and bone < intact - 0.02
+
+
+@pytest.mark.slow
+def test_force_and_displacement_protocols_agree(plant):
+    from shoulder_drake.contact.stability import displacement_ratio, force_ratio
+
+    for angle in (0.0, np.pi / 2):
+        assert force_ratio(plant, angle) == pytest.approx(displacement_ratio(plant, angle)[0], abs=0.03)

@@ -20,6 +20,14 @@ which is how it adds stability.  A sector can be removed (``labrum_gap_deg``), t
 re-oriented (``version_rad``, ``inclination_rad``) and an anterior bone
 defect removes a rim sector to a depth (``defect_depth_m``).
 
+Calibration (``ArticularParameters`` defaults; ``analysis/fig_stability_ratios.py``):
+conformity mismatch 0.5 mm, labrum 4 mm wide, 2 mm thick, rising 1.2 mm,
+E 70 MPa.  50 N compression gives superior 0.64, inferior 0.56, anterior
+0.33, posterior 0.37 (the reference bands: A/P 0.30-0.40, S/I highest and
+<= 0.65), and removing the labrum lowers S/A/I/P by 28/15/19/19 %.  A 3 mm
+band with no rise added only 0-8 %; wider or higher lips pushed superior
+above 0.65.
+
 Hydroelastic modulus (elastic foundation).  Drake's compliant pressure is
 p = E_h e with e the normalised depth (0 on the surface, 1 at the deepest
 vertex, here the bone side at depth t).  A thin layer of thickness t,
@@ -61,9 +69,9 @@ class ArticularParameters:
     labrum_E_Pa: float = 70e6
     nu: float = 0.4
     labrum: bool = True
-    labrum_width_m: float = 3e-3
+    labrum_width_m: float = 4e-3
     labrum_thickness_m: float = 2e-3
-    labrum_height_m: float = 1.0e-3
+    labrum_height_m: float = 1.2e-3
     labrum_gap_deg: tuple[float, float] | None = None  # (from, to) in the glenoid plane, 0 = superior
     version_rad: float = 0.0
     inclination_rad: float = 0.0

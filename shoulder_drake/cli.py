@@ -268,7 +268,89 @@ def cmd_forces(args: argparse.Namespace) -> int:
     return 0
 
 
-BENCHES = ("wrapping", "forces")
+def _solve_forces_for(args, a, pose):
+    """Muscle forces for the equilibrium command: from --forces-json, or solved with --method."""
+    from .forces import ForceProblem, solve_forces
+    from .wrapping import wrap
+
+    load = _load_from_args(args, pose)
+    paths = wrap(a, pose)
+    problem = ForceProblem.from_paths(a, paths, load, disable=args.disable)
+    if args.forces_json:
+        from pathlib import Path
+
+        from .errors import InputError
+        from .forces.results import make_solution
+
+        try:
+            data = json.loads(Path(args.forces_json).read_text())
+        except (OSError, ValueError) as exc:
+            raise InputError(f"--forces-json {args.forces_json!r} is not a readable JSON file: {exc}") from None
+        forces = data.get("forces_N", data)
+        unknown = [k for k in forces if k not in problem.ids]
+        if unknown:
+            raise InputError(f"--forces-json names unknown muscle ids {unknown}; known ids are {list(problem.ids)}.")
+        F = np.array([float(forces.get(i, 0.0)) for i in problem.ids])
+        return make_solution(problem, "given", "given", F, None, 0.0), load
+    return solve_forces(problem, args.method, args.stability), load
+
+
+def cmd_equilibrium(args: argparse.Namespace) -> int:
+    from .contact.articular import ArticularParameters
+    from .contact.equilibrium import solve_equilibrium
+    from .contact.plant import build_plant
+
+    t0 = time.perf_counter()
+    a = _anatomy(args)
+    pose = _pose(args)
+    sol, load = _solve_forces_for(args, a, pose)
+    cp = build_plant(a, ArticularParameters(labrum=not args.no_labrum))
+    eq = solve_equilibrium(cp, pose.R_JH, sol.joint_reaction_J)
+    rep = {
+        "translation_mm": dict(zip(("superior", "anterior", "lateral"), eq.translation_mm)),
+        "contact_force_N": eq.contact_force_N, "contact_area_mm2": eq.contact_area_m2 * 1e6,
+        "mean_pressure_MPa": eq.mean_pressure_Pa * 1e-6, "peak_pressure_MPa": eq.peak_pressure_Pa * 1e-6,
+        "center_of_pressure_m": _l(eq.center_of_pressure_J), "residual_N": eq.residual_N, "status": eq.status,
+        "iterations": eq.iterations, "force_method": sol.method, "force_status": sol.status,
+        "joint_reaction_N": _l(sol.joint_reaction_J), "load": load.label,
+        "pose_deg": dict(zip(("plane_of_elevation", "elevation", "axial_rotation"), pose.degrees)),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+    if args.json:
+        _print_json(rep)
+        return 0
+    tr = rep["translation_mm"]
+    print(f"equilibrium ({eq.status}) under {sol.method} forces ({sol.status}), load {load.label}:")
+    print(f"  head translation superior {tr['superior']:+.3f} mm, anterior {tr['anterior']:+.3f} mm, "
+          f"lateral {tr['lateral']:+.3f} mm")
+    print(f"  contact force {eq.contact_force_N:.1f} N over {rep['contact_area_mm2']:.1f} mm2, mean "
+          f"{rep['mean_pressure_MPa']:.2f} MPa, peak {rep['peak_pressure_MPa']:.2f} MPa; residual {eq.residual_N:.3f} N")
+    print(f"wall time {rep['wall_time_s']:.3f} s")
+    return 0
+
+
+def cmd_stability_ratios(args: argparse.Namespace) -> int:
+    from .contact.articular import ArticularParameters
+    from .contact.plant import build_plant
+    from .contact.stability import stability_ratios
+
+    t0 = time.perf_counter()
+    a = _anatomy(args)
+    cp = build_plant(a, ArticularParameters(labrum=not args.no_labrum))
+    r = stability_ratios(cp, args.compression_N, method=args.method, processes=args.processes)
+    rep = {"directions": r.as_dict(), "compression_N": r.compression_N, "method": r.method,
+           "labrum": not args.no_labrum, "wall_time_s": time.perf_counter() - t0}
+    if args.json:
+        _print_json(rep)
+        return 0
+    print(f"stability ratios ({r.method}, {r.compression_N:g} N compression, labrum {'off' if args.no_labrum else 'on'}):")
+    for name, v in rep["directions"].items():
+        print(f"  {name:17} {v:.3f}")
+    print(f"wall time {rep['wall_time_s']:.2f} s")
+    return 0
+
+
+BENCHES = ("wrapping", "forces", "contact")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -280,6 +362,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .forces.bench import bench_forces
 
         rep = bench_forces()
+    elif args.stage == "contact":
+        from .contact.bench import bench_contact
+
+        rep = bench_contact()
     else:  # pragma: no cover - argparse restricts the choices
         raise AssertionError(args.stage)
     if args.json:
@@ -316,6 +402,26 @@ def build_parser() -> argparse.ArgumentParser:
     _add_anatomy_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_forces)
+
+    p = sub.add_parser("equilibrium", help="static equilibrium of the humeral head under muscle forces and a load")
+    p.add_argument("--method", choices=METHODS, default="asfe", help="force method (ignored with --forces-json)")
+    p.add_argument("--stability", choices=["none", "geometric", "ratio"], default="none")
+    p.add_argument("--forces-json", metavar="FILE", help="muscle forces: JSON {id: N} or a `forces --json` output")
+    p.add_argument("--no-labrum", action="store_true", help="remove the labrum")
+    _add_pose_args(p)
+    _add_load_args(p)
+    _add_anatomy_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_equilibrium)
+
+    p = sub.add_parser("stability-ratios", help="concavity-compression stability ratios in eight directions")
+    p.add_argument("--compression-N", metavar="N", type=float, default=50.0)
+    p.add_argument("--no-labrum", action="store_true", help="remove the labrum")
+    p.add_argument("--method", choices=["displacement", "force"], default="displacement")
+    p.add_argument("--processes", type=int, default=2, metavar="N")
+    _add_anatomy_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_stability_ratios)
 
     p = sub.add_parser("bench", help="measure a stage's speed targets")
     p.add_argument("stage", choices=BENCHES)

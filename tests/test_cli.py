@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from shoulder_drake.cli import main
@@ -72,3 +73,29 @@ def test_forces_disable(capsys):
                  "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["forces_N"]["SSP1"] == 0.0 and d["forces_N"]["SSP2"] == 0.0
+
+
+def test_stability_ratios_json(capsys):
+    pytest.importorskip("pydrake")
+    assert main(["stability-ratios", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert list(d["directions"]) == ["superior", "antero-superior", "anterior", "antero-inferior", "inferior",
+                                     "postero-inferior", "posterior", "postero-superior"]
+    assert all(0.2 < v < 0.7 for v in d["directions"].values())
+
+
+def test_equilibrium_json(capsys, tmp_path):
+    pytest.importorskip("pydrake")
+    assert main(["forces", "--method", "sum-force2", "--elevation-deg", "30", "--json"]) == 0
+    forces = tmp_path / "forces.json"
+    forces.write_text(capsys.readouterr().out)
+    assert main(["equilibrium", "--elevation-deg", "30", "--forces-json", str(forces), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["status"] == "converged"
+    assert set(d["translation_mm"]) == {"superior", "anterior", "lateral"}
+    for key in ("contact_force_N", "contact_area_mm2", "peak_pressure_MPa", "residual_N", "wall_time_s"):
+        assert key in d
+    assert abs(d["contact_force_N"] - np.linalg.norm(d["joint_reaction_N"])) < 1.0
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"XYZ": 3}')
+    assert main(["equilibrium", "--forces-json", str(bad)]) == 2

@@ -122,3 +122,47 @@ def test_force_and_displacement_protocols_agree(plant):
 
     for angle in (0.0, np.pi / 2):
         assert force_ratio(plant, angle) == pytest.approx(displacement_ratio(plant, angle)[0], abs=0.03)
+
+
+def test_version_and_inclination_what_ifs(anatomy, plant):
+    """Turning the socket under a fixed load: anteversion lowers anterior stability, superior tilt superior."""
+    from shoulder_drake.contact.articular import ArticularParameters
+    from shoulder_drake.contact.plant import build_plant
+    from shoulder_drake.contact.stability import displacement_ratio
+
+    fr = (plant.articular.normal, plant.articular.superior, plant.articular.anterior)
+    ant0 = displacement_ratio(plant, np.pi / 2, frame=fr)[0]
+    post0 = displacement_ratio(plant, 3 * np.pi / 2, frame=fr)[0]
+    ante = build_plant(anatomy, ArticularParameters(version_rad=np.radians(10)))
+    assert displacement_ratio(ante, np.pi / 2, frame=fr)[0] < ant0 - 0.05
+    assert displacement_ratio(ante, 3 * np.pi / 2, frame=fr)[0] > post0 + 0.05
+    sup0 = displacement_ratio(plant, 0.0, frame=fr)[0]
+    tilted = build_plant(anatomy, ArticularParameters(inclination_rad=np.radians(10)))
+    assert displacement_ratio(tilted, 0.0, frame=fr)[0] < sup0 - 0.05
+
+
+def test_damped_simulation_stays_at_the_equilibrium(anatomy, plant):
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+    from pydrake.systems.analysis import Simulator
+
+    from shoulder_drake.contact.equilibrium import solve_equilibrium
+    from shoulder_drake.contact.plant import build_plant
+
+    n, s = plant.articular.normal, plant.articular.superior
+    F = -400 * n + 60 * s
+    e = solve_equilibrium(plant, np.eye(3), F)
+    dp = build_plant(anatomy, time_step=2e-4, dissipation_s_per_m=50.0)
+    f = ExternallyAppliedSpatialForce()
+    f.body_index = dp.humerus.index()
+    f.p_BoBq_B = np.zeros(3)
+    f.F_Bq_W = SpatialForce(np.zeros(3), F)
+    dp.plant.get_applied_spatial_force_input_port().FixValue(dp.plant_context, [f])
+    dp.set_pose(np.eye(3), e.translation_J)
+    sim = Simulator(dp.diagram, dp.context)
+    worst = 0.0
+    for t in np.linspace(0.005, 0.06, 12):  # ~18 periods of the head on its cartilage
+        sim.AdvanceTo(t)
+        p = dp.plant.EvalBodyPoseInWorld(dp.plant_context, dp.humerus).translation()
+        worst = max(worst, float(np.linalg.norm(p - e.translation_J)))
+    assert worst < 5e-5

@@ -61,16 +61,19 @@ class ContactPlant:
 
 
 def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
-                head_resolution_m: float = 2.5e-3) -> ContactPlant:
+                head_resolution_m: float = 2.5e-3, time_step: float = 0.0,
+                dissipation_s_per_m: float = 0.0) -> ContactPlant:
     """Build the contact plant for an anatomy and articular parameters (meshes cached on disk).
 
     ``head_resolution_m`` is the resolution hint of the rigid head sphere's
     surface mesh (Drake tessellates it); the contact surface is the head mesh
     clipped by the cartilage tetrahedra, so this sets the cost of a contact
-    evaluation.
+    evaluation.  ``time_step`` > 0 builds a discrete plant (for damped
+    time-stepping checks) with Hunt-Crossley ``dissipation_s_per_m``.
     """
     from pydrake.geometry import (
-        AddCompliantHydroelasticProperties, AddRigidHydroelasticProperties, Mesh, ProximityProperties, Sphere,
+        AddCompliantHydroelasticProperties, AddContactMaterial, AddRigidHydroelasticProperties, Mesh,
+        ProximityProperties, Sphere,
     )
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
@@ -81,14 +84,18 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     folder = cache_dir() / "articular" / f"{anatomy.identifier.replace('@', '_')}_{art.params.key()}"
     folder.mkdir(parents=True, exist_ok=True)
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     parser = Parser(plant)
     parser.package_map().Add("shoulder_drake", str(sdf_dir()))
     parser.AddModels(str(find_resource("shoulder.sdf")))
     scapula = plant.GetBodyByName("scapula")
     humerus = plant.GetBodyByName("humerus")
+    from pydrake.multibody.plant import CoulombFriction
+
+    frictionless = CoulombFriction(0.0, 0.0)
     props = ProximityProperties()
     AddRigidHydroelasticProperties(head_resolution_m, props)
+    AddContactMaterial(dissipation_s_per_m, None, frictionless, props)
     plant.RegisterCollisionGeometry(humerus, RigidTransform(), Sphere(art.head_radius_m), "head", props)
     for mesh, E, name in ((art.cartilage, art.cartilage_modulus_Pa, "glenoid_cartilage"),
                           (art.labrum, art.labrum_modulus_Pa, "labrum")):
@@ -97,6 +104,7 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
         path = mesh.write_vtk(folder / f"{name}.vtk")
         cp = ProximityProperties()
         AddCompliantHydroelasticProperties(art.params.spacing_m, E, cp)
+        AddContactMaterial(dissipation_s_per_m, None, frictionless, cp)
         plant.RegisterCollisionGeometry(scapula, RigidTransform(), Mesh(str(path)), name, cp)
     plant.set_contact_model(ContactModel.kHydroelastic)
     plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))

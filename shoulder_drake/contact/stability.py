@@ -62,12 +62,20 @@ class StabilityRatios:
         return tuple(float(r) for r in self.ratios)
 
 
-def _direction(cp: ContactPlant, angle: float) -> np.ndarray:
-    return np.cos(angle) * cp.articular.superior + np.sin(angle) * cp.articular.anterior
+def _frame(cp: ContactPlant, frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if frame is None:
+        return cp.articular.normal, cp.articular.superior, cp.articular.anterior
+    n, s, a = (np.asarray(v, float) for v in frame)
+    return n, s, a
+
+
+def _direction(cp: ContactPlant, angle: float, frame=None) -> np.ndarray:
+    _, s, a = _frame(cp, frame)
+    return np.cos(angle) * s + np.sin(angle) * a
 
 
 def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50.0, step_m: float = 2.5e-4,
-                       max_translation_m: float = 1.2e-2) -> tuple[float, float]:
+                       max_translation_m: float = 1.2e-2, frame=None) -> tuple[float, float]:
     """(peak shear / compression, tangential translation at the peak) in one direction.
 
     At each imposed translation delta along the direction d, the normal
@@ -76,9 +84,14 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
     component along e (the head is free to slide sideways, as in the
     cadaver rigs): Newton on (z, w) with a finite-difference Jacobian at the
     first step and Broyden updates, warm-started from the previous delta.
+
+    ``frame`` = (n, s, a) fixes the compression axis and the shear
+    directions (default: the articular model's own glenoid frame).  What-if
+    studies of glenoid version or inclination pass the *intact* frame, so
+    the load stays put while the socket turns.
     """
-    n = cp.articular.normal
-    d = _direction(cp, angle)
+    n = _frame(cp, frame)[0]
+    d = _direction(cp, angle, frame)
     e = np.cross(n, d)
     C = float(compression_N)
 

@@ -166,3 +166,15 @@ def test_damped_simulation_stays_at_the_equilibrium(anatomy, plant):
         p = dp.plant.EvalBodyPoseInWorld(dp.plant_context, dp.humerus).translation()
         worst = max(worst, float(np.linalg.norm(p - e.translation_J)))
     assert worst < 5e-5
+
+
+def test_contact_limits_drive_the_forces_criterion(anatomy, plant):
+    import shoulder_drake as sd
+    from shoulder_drake.contact.stability import contact_criterion
+    from shoulder_drake.forces import ForceProblem, arm_weight, solve_qp
+
+    crit = contact_criterion(plant)
+    assert len(crit.limits) == 8 and crit.name.startswith("ratio")
+    paths = sd.wrap(anatomy, sd.Pose.from_degrees(0, 40, 0))
+    s = solve_qp(ForceProblem.from_paths(anatomy, paths, arm_weight(paths.pose)), "sum-stress2", crit)
+    assert s.status == "optimal" and s.stable and s.stability_ratio <= s.stability_limit + 1e-9

@@ -1,9 +1,11 @@
-"""Contact stage (work in progress, issue 5): articular meshes and the hydroelastic plant.
+"""Contact stage: articular meshes, the hydroelastic plant, equilibrium and stability ratios.
 
-Only this stage and ``studies`` import pydrake.  Done so far: the articular
-geometry builder (:mod:`.articular`) and the plant with rigid-head /
-compliant-glenoid hydroelastic contact (:mod:`.plant`).  Not yet: static
-equilibrium, stability ratios and their calibration, what-ifs, CLI.
+Only this stage and ``studies`` import pydrake (lazily: importing this
+package does not).  :mod:`.articular` builds the glenoid cartilage and
+labrum meshes; :mod:`.plant` the MultibodyPlant; :mod:`.equilibrium` the
+static equilibrium of the head; :mod:`.stability` the cadaver-protocol
+stability ratios, which :func:`.stability.contact_criterion` turns into the
+forces stage's directional limits.
 """
 
 from .articular import ArticularModel, ArticularParameters, TetMesh, build_articular, foundation_modulus

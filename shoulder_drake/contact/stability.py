@@ -192,4 +192,12 @@ def stability_ratios(cp: ContactPlant, compression_N: float = 50.0, angles_deg=A
                            float(compression_N), method, time.perf_counter() - t0)
 
 
-__all__ = ["StabilityRatios", "stability_ratios", "displacement_ratio", "force_ratio", "ANGLES_DEG"]
+def contact_criterion(cp: ContactPlant, compression_N: float = 50.0, processes: int = 2):
+    """The forces stage's :class:`~shoulder_drake.forces.RatioCriterion` with this model's computed limits."""
+    from ..forces.stability import RatioCriterion
+
+    return RatioCriterion(stability_ratios(cp, compression_N, processes=processes).limits, name="ratio (contact model)")
+
+
+__all__ = ["StabilityRatios", "stability_ratios", "displacement_ratio", "force_ratio", "contact_criterion",
+           "ANGLES_DEG"]

@@ -41,7 +41,7 @@ the labrum (E 70 MPa, nu 0.4).
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np

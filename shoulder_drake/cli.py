@@ -305,13 +305,20 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
     pose = _pose(args)
     sol, load = _solve_forces_for(args, a, pose)
     cp = build_plant(a, ArticularParameters(labrum=not args.no_labrum))
-    eq = solve_equilibrium(cp, pose.R_JH, sol.joint_reaction_J)
+    if args.free_rotations:
+        from .contact.equilibrium import MuscleMomentModel, solve_equilibrium_free
+        from .wrapping import wrap
+
+        eq = solve_equilibrium_free(cp, pose.R_JH, MuscleMomentModel.from_solution(wrap(a, pose), sol, load, pose))
+    else:
+        eq = solve_equilibrium(cp, pose.R_JH, sol.joint_reaction_J)
     rep = {
         "translation_mm": dict(zip(("superior", "anterior", "lateral"), eq.translation_mm)),
         "contact_force_N": eq.contact_force_N, "contact_area_mm2": eq.contact_area_m2 * 1e6,
         "mean_pressure_MPa": eq.mean_pressure_Pa * 1e-6, "peak_pressure_MPa": eq.peak_pressure_Pa * 1e-6,
         "center_of_pressure_m": _l(eq.center_of_pressure_J), "residual_N": eq.residual_N, "status": eq.status,
         "iterations": eq.iterations, "force_method": sol.method, "force_status": sol.status,
+        "rotation_deg": _l(np.degrees(eq.rotation_rad)), "residual_moment_Nm": eq.residual_moment_Nm,
         "joint_reaction_N": _l(sol.joint_reaction_J), "load": load.label,
         "pose_deg": dict(zip(("plane_of_elevation", "elevation", "axial_rotation"), pose.degrees)),
         "wall_time_s": time.perf_counter() - t0,
@@ -408,6 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stability", choices=["none", "geometric", "ratio"], default="none")
     p.add_argument("--forces-json", metavar="FILE", help="muscle forces: JSON {id: N} or a `forces --json` output")
     p.add_argument("--no-labrum", action="store_true", help="remove the labrum")
+    p.add_argument("--free-rotations", action="store_true",
+                   help="let the humerus rotate too (muscle lines re-aim as it turns)")
     _add_pose_args(p)
     _add_load_args(p)
     _add_anatomy_args(p)

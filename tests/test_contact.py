@@ -178,3 +178,22 @@ def test_contact_limits_drive_the_forces_criterion(anatomy, plant):
     paths = sd.wrap(anatomy, sd.Pose.from_degrees(0, 40, 0))
     s = solve_qp(ForceProblem.from_paths(anatomy, paths, arm_weight(paths.pose)), "sum-stress2", crit)
     assert s.status == "optimal" and s.stable and s.stability_ratio <= s.stability_limit + 1e-9
+
+
+def test_free_rotation_equilibrium(anatomy, plant):
+    import shoulder_drake as sd
+    from shoulder_drake.contact.equilibrium import MuscleMomentModel, solve_equilibrium, solve_equilibrium_free
+    from shoulder_drake.forces import ForceProblem, arm_weight, solve_qp
+
+    pose = sd.Pose.from_degrees(0, 20, 0)
+    paths = sd.wrap(anatomy, pose)
+    load = arm_weight(pose)
+    sol = solve_qp(ForceProblem.from_paths(anatomy, paths, load), "sum-stress2")
+    model = MuscleMomentModel.from_solution(paths, sol, load, pose)
+    assert np.allclose(model.force(np.eye(3)), sol.joint_reaction_J)
+    assert np.linalg.norm(model.moment(np.eye(3))) < 1e-6  # balanced by the forces stage
+    fixed = solve_equilibrium(plant, pose.R_JH, sol.joint_reaction_J)
+    free = solve_equilibrium_free(plant, pose.R_JH, model)
+    assert free.status == "converged" and free.residual_moment_Nm < 0.02
+    assert np.linalg.norm(free.translation_J - fixed.translation_J) < 1e-4
+    assert 0 < np.degrees(np.linalg.norm(free.rotation_rad)) < 3.0

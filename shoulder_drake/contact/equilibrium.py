@@ -13,6 +13,13 @@ step limit and backtracking on |r|.  Warm starts reuse the previous
 solution and Jacobian.  ``StaticEquilibriumProblem`` cannot be used: it
 does not support hydroelastic contact.
 
+With ``solve_equilibrium_free`` the humerus also rotates about its head
+centre: the applied moment then comes from :class:`MuscleMomentModel` (the
+muscles' lines re-aim at fixed points of their free spans as the humerus
+turns, which gives the joint its rotational stiffness; a rigid sphere's
+contact moment about its centre is zero, so contact alone would leave the
+rotation undetermined).
+
 Status: ``converged`` (|r| <= max(1e-3 |F_applied|, 0.01 N)); ``no_contact``
 (the applied force does not press the head into the glenoid: no seat
 exists); ``dislocated`` (the head left the socket, i.e. moved more than
@@ -23,7 +30,8 @@ exists); ``dislocated`` (the head left the socket, i.e. moved more than
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -40,6 +48,8 @@ class Equilibrium:
     contact_area_m2, mean_pressure_Pa, peak_pressure_Pa
     center_of_pressure_J : (3,) m (area-weighted centroid of the contact surfaces)
     residual_N, iterations, evaluations, status, wall_time_s
+    rotation_rad : (3,) rotation vector of the humerus relative to the given pose
+        (zero unless rotations were free); residual_moment_Nm likewise.
     """
 
     translation_J: np.ndarray
@@ -56,6 +66,8 @@ class Equilibrium:
     status: str
     wall_time_s: float
     jacobian: np.ndarray | None = None
+    rotation_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    residual_moment_Nm: float = 0.0
 
 
 def _surface_stats(infos) -> tuple[float, float, np.ndarray]:
@@ -135,4 +147,126 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
     return result(p, F, infos, "converged" if np.linalg.norm(r) <= tol else "not_converged", max_iterations, J)
 
 
-__all__ = ["Equilibrium", "solve_equilibrium"]
+@dataclass(frozen=True)
+class MuscleMomentModel:
+    """Applied moment about the head centre as the humerus turns by a small rotation.
+
+    Each muscle keeps its force F_i; its exit point r_i turns with the
+    humerus while the far end of its free span, Q_i = r_i + 50 mm u_i, stays
+    put, so the line of action re-aims at Q_i.  External point loads turn
+    with the humerus and keep their direction; pure torques stay.  This is
+    the muscles' rotational stiffness that makes a free-rotation
+    equilibrium well posed (a rigid sphere's contact moment about its centre
+    is zero).
+    """
+
+    forces_N: np.ndarray
+    exit_points_J: np.ndarray
+    anchors_J: np.ndarray
+    load_points_J: np.ndarray
+    load_forces_J: np.ndarray
+    torque_J: np.ndarray
+
+    @classmethod
+    def from_solution(cls, paths, solution, load, pose) -> "MuscleMomentModel":
+        r = paths.points_of_application_m
+        u = paths.lines_of_action
+        pts = np.array([pose.R_JH @ f.p_H for f in load.forces]).reshape(-1, 3)
+        fs = np.array([f.force_J for f in load.forces]).reshape(-1, 3)
+        return cls(np.asarray(solution.forces_N, float), r, r + 0.05 * u, pts, fs, np.asarray(load.torque_J, float))
+
+    def _lines(self, dR: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = self.exit_points_J @ dR.T  # relative to the head centre, which is at p
+        u = self.anchors_J - (p + r)
+        return r, u / np.linalg.norm(u, axis=1)[:, None]
+
+    def force(self, dR: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
+        """(3,) applied force on the humerus, N, humerus turned by dR and moved by p."""
+        _, u = self._lines(dR, np.zeros(3) if p is None else p)
+        return self.forces_N @ u + self.load_forces_J.sum(0)
+
+    def moment(self, dR: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
+        """(3,) applied moment about the (moved) head centre, N m."""
+        r, u = self._lines(dR, np.zeros(3) if p is None else p)
+        m = (self.forces_N[:, None] * np.cross(r, u)).sum(0) + self.torque_J
+        if len(self.load_points_J):
+            m = m + np.cross(self.load_points_J @ dR.T, self.load_forces_J).sum(0)
+        return m
+
+
+def solve_equilibrium_free(cp: ContactPlant, R_JH: np.ndarray, model: MuscleMomentModel, *,
+                           max_iterations: int = 40, max_translation_m: float = 8e-3,
+                           max_rotation_step_rad: float = np.radians(0.5)) -> Equilibrium:
+    """Equilibrium with the humerus free to rotate about its head centre as well as translate.
+
+    Unknowns: translation p and a rotation vector theta (humerus pose
+    exp(theta) R_JH); residuals: net force and net moment about the head
+    centre, the applied ones from :class:`MuscleMomentModel`, the contact
+    moment from Drake's contact wrench (about the contact-surface centroid,
+    moved to the head centre).  Starts from the fixed-rotation solution.
+    """
+    from scipy.spatial.transform import Rotation
+
+    t0 = time.perf_counter()
+    fixed = solve_equilibrium(cp, R_JH, model.force(np.eye(3)), details=False)
+    if fixed.status != "converged":
+        return fixed
+    evals = fixed.evaluations
+    scale_F = max(float(np.linalg.norm(model.force(np.eye(3)))), 1.0)
+    tol_F = max(1e-3 * scale_F, 0.01)
+    tol_M = 1e-3 * scale_F * 0.02  # 0.1 % of the load times a 20 mm lever
+
+    def residual(x: np.ndarray):
+        nonlocal evals
+        evals += 1
+        dR = Rotation.from_rotvec(x[3:]).as_matrix()
+        p = x[:3]
+        cp.set_pose(dR @ R_JH, p)
+        results = cp.plant.get_contact_results_output_port().Eval(cp.plant_context)
+        F = np.zeros(3)
+        M = np.zeros(3)
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            sgn = cp._sign(info)
+            f = sgn * np.asarray(info.F_Ac_W().translational())
+            tau = sgn * np.asarray(info.F_Ac_W().rotational())
+            c = np.asarray(info.contact_surface().centroid())
+            F += f
+            M += tau + np.cross(c - p, f)
+        r = np.r_[F + model.force(dR, p), M + model.moment(dR, p)]
+        return r, F
+
+    x = np.r_[fixed.translation_J, np.zeros(3)]
+    r, F = residual(x)
+    J = np.empty((6, 6))
+    steps = np.r_[np.full(3, 5e-6), np.full(3, 1e-4)]
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = steps[k]
+        J[:, k] = (residual(x + e)[0] - r) / steps[k]
+    status = "not_converged"
+    it = 0
+    for it in range(1, max_iterations + 1):
+        if np.linalg.norm(r[:3]) <= tol_F and np.linalg.norm(r[3:]) <= tol_M:
+            status = "converged"
+            break
+        dx = -np.linalg.lstsq(J, r, rcond=None)[0]
+        if np.linalg.norm(dx[:3]) > 2.5e-4:
+            dx *= 2.5e-4 / np.linalg.norm(dx[:3])
+        if np.linalg.norm(dx[3:]) > max_rotation_step_rad:
+            dx *= max_rotation_step_rad / np.linalg.norm(dx[3:])
+        r_new, F_new = residual(x + dx)
+        J = J + np.outer(r_new - r - J @ dx, dx) / (dx @ dx)
+        x, r, F = x + dx, r_new, F_new
+        if np.linalg.norm(x[:3]) > max_translation_m:
+            status = "dislocated"
+            break
+    p = x[:3]
+    frame = cp.articular.glenoid_frame()
+    tr = tuple(float(v) * 1e3 for v in (frame[1] @ p, frame[2] @ p, frame[0] @ p))
+    fn = float(np.linalg.norm(F))
+    return Equilibrium(p.copy(), tr, F.copy(), fn, 0.0, 0.0, 0.0, np.zeros(3), float(np.linalg.norm(r[:3])), it,
+                       evals, status, time.perf_counter() - t0, None, x[3:].copy(), float(np.linalg.norm(r[3:])))
+
+
+__all__ = ["Equilibrium", "solve_equilibrium", "solve_equilibrium_free", "MuscleMomentModel"]

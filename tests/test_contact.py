@@ -197,3 +197,4 @@ def test_free_rotation_equilibrium(anatomy, plant):
     assert free.status == "converged" and free.residual_moment_Nm < 0.02
     assert np.linalg.norm(free.translation_J - fixed.translation_J) < 1e-4
     assert 0 < np.degrees(np.linalg.norm(free.rotation_rad)) < 3.0
+    assert free.contact_area_m2 > 0 and free.peak_pressure_Pa > 0

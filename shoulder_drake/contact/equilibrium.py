@@ -264,8 +264,12 @@ def solve_equilibrium_free(cp: ContactPlant, R_JH: np.ndarray, model: MuscleMome
     frame = cp.articular.glenoid_frame()
     tr = tuple(float(v) * 1e3 for v in (frame[1] @ p, frame[2] @ p, frame[0] @ p))
     fn = float(np.linalg.norm(F))
-    return Equilibrium(p.copy(), tr, F.copy(), fn, 0.0, 0.0, 0.0, np.zeros(3), float(np.linalg.norm(r[:3])), it,
-                       evals, status, time.perf_counter() - t0, None, x[3:].copy(), float(np.linalg.norm(r[3:])))
+    cp.set_pose(Rotation.from_rotvec(x[3:]).as_matrix() @ R_JH, p)
+    _, infos = cp.contact()
+    area, peak, cop = _surface_stats(infos) if infos else (0.0, 0.0, np.zeros(3))
+    return Equilibrium(p.copy(), tr, F.copy(), fn, area, fn / area if area > 0 else 0.0, peak, cop,
+                       float(np.linalg.norm(r[:3])), it, evals, status, time.perf_counter() - t0, None,
+                       x[3:].copy(), float(np.linalg.norm(r[3:])))
 
 
 __all__ = ["Equilibrium", "solve_equilibrium", "solve_equilibrium_free", "MuscleMomentModel"]

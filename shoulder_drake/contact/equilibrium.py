@@ -23,7 +23,10 @@ rotation undetermined).
 Status: ``converged`` (|r| <= max(1e-3 |F_applied|, 0.01 N)); ``no_contact``
 (the applied force does not press the head into the glenoid: no seat
 exists); ``dislocated`` (the head left the socket, i.e. moved more than
-``max_translation_m``, or contact was lost while the load presses in);
+``max_translation_m``, or contact was lost while the load presses in, or
+no seat was found and the unbalanced force lies closer to the glenoid
+plane than to its normal, along the applied shear: the load exceeds the
+socket's peak resistance);
 ``not_converged``.
 """
 
@@ -143,7 +146,15 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
         p, r, F, infos = p_new, r_new, F_new, infos_new
         if np.linalg.norm(p) > max_translation_m or not infos:
             return result(p, F, infos, "dislocated", it, J)
-    return result(p, F, infos, "converged" if np.linalg.norm(r) <= tol else "not_converged", max_iterations, J)
+    if np.linalg.norm(r) <= tol:
+        return result(p, F, infos, "converged", max_iterations, J)
+    # No seat found.  If what is left is shear (the socket's resistance peaked and the
+    # head keeps sliding), the head is dislocating: say so rather than "not converged".
+    r_t = r - (r @ n) * n
+    shear = F_app - (F_app @ n) * n
+    if np.linalg.norm(r_t) > abs(r @ n) and (r_t @ shear) > 0:
+        return result(p, F, infos, "dislocated", max_iterations, J)
+    return result(p, F, infos, "not_converged", max_iterations, J)
 
 
 @dataclass(frozen=True)

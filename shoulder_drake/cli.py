@@ -357,6 +357,39 @@ def cmd_stability_ratios(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_elevation(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .contact.articular import ArticularParameters
+    from .studies import elevation
+    from .studies.figures import write_figures
+
+    a = _anatomy(args)
+    lo, hi, step = args.elevations_deg
+    elev = np.radians(np.arange(lo, hi + 1e-9, step))
+    params = ArticularParameters(labrum=not args.no_labrum, version_rad=float(np.radians(args.glenoid_version_deg)))
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    disable = [m.strip() for m in args.disable.split(",") if m.strip()]
+    st = elevation(a, elev, methods, hand_load_N=args.hand_load_N, disable=disable, articular=params,
+                   body_mass_kg=args.body_mass_kg, processes=args.processes, progress=not args.json)
+    out = Path(args.out)
+    files = st.write(out) + write_figures(st, out)
+    rep = {"files": [str(f) for f in files], "timings_s": st.timings_s, "parameters": st.parameters}
+    if args.json:
+        _print_json(rep)
+    else:
+        print(f"{'method':16} {'elev':>5} {'reaction N':>10} {'%BW':>5} {'SR':>5} {'RC %':>5} {'sup mm':>7} {'ant mm':>7} "
+              "equilibrium")
+        for r in st.rows:
+            print(f"{r.method:16} {r.elevation_deg:5.0f} {r.joint_reaction_N:10.1f} {100 * r.joint_reaction_bw:5.0f} "
+                  f"{r.stability_ratio:5.2f} {100 * r.rc_supplement_fraction:5.1f} {r.translation_superior_mm:7.3f} "
+                  f"{r.translation_anterior_mm:7.3f} {r.equilibrium_status}")
+        print(f"wrote {len(files)} files to {out}; total {st.timings_s['total']:.1f} s "
+              f"(wrapping {st.timings_s['wrapping']:.1f}, forces {st.timings_s['forces']:.1f}, "
+              f"equilibrium {st.timings_s['equilibrium']:.1f})")
+    return 0
+
+
 BENCHES = ("wrapping", "forces", "contact")
 
 
@@ -431,6 +464,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_anatomy_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_stability_ratios)
+
+    p = sub.add_parser("elevation", help="integrated study: forces, stability and head translation through elevation")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder (CSV, JSON, PNG)")
+    p.add_argument("--methods", default="asfe", metavar="M1,M2", help=f"force methods, of {list(METHODS)}")
+    p.add_argument("--elevations-deg", nargs=3, type=float, default=(0.0, 80.0, 10.0), metavar=("FROM", "TO", "STEP"))
+    p.add_argument("--disable", default="", metavar="IDS", help="segments that cannot act, e.g. SSP1,SSP2")
+    p.add_argument("--no-labrum", action="store_true")
+    p.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
+    p.add_argument("--hand-load-N", type=float, default=0.0, metavar="N")
+    p.add_argument("--body-mass-kg", type=float, default=75.0, metavar="KG")
+    p.add_argument("--processes", type=int, default=2, metavar="N")
+    _add_anatomy_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_elevation)
 
     p = sub.add_parser("bench", help="measure a stage's speed targets")
     p.add_argument("stage", choices=BENCHES)

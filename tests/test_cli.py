@@ -99,3 +99,17 @@ def test_equilibrium_json(capsys, tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"XYZ": 3}')
     assert main(["equilibrium", "--forces-json", str(bad)]) == 2
+
+
+def test_elevation_command_writes_outputs(capsys, tmp_path):
+    pytest.importorskip("pydrake")
+    assert main(["elevation", "--out", str(tmp_path), "--elevations-deg", "10", "20", "10", "--methods",
+                 "sum-stress2", "--disable", "SSP1,SSP2", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    names = {p.rsplit("/", 1)[-1] for p in d["files"]}
+    assert {"elevation.csv", "elevation.json", "fig38_joint_reaction.png", "fig39_translations.png"} <= names
+    header = (tmp_path / "elevation.csv").read_text().splitlines()[1].split(",")
+    for col in ("method", "elevation_deg", "joint_reaction_N", "translation_superior_mm", "translation_anterior_mm",
+                "rc_supplement_fraction", "stability_ratio", "force_SSP1_N"):
+        assert col in header
+    assert d["parameters"]["disable"] == ["SSP1", "SSP2"]

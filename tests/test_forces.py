@@ -221,3 +221,18 @@ def test_compiled_asfe_equals_the_numpy_reference(anatomy, sweep, k):
 def test_force_at_point_moment():
     load = force_at([0.0, 10.0, 0.0], [0.0, 0.0, -0.3])
     assert np.allclose(load.moment_J(sd.Pose()), np.cross([0, 0, -0.3], [0, 10.0, 0]))
+
+
+def test_load_dependent_ratio_criterion(anatomy, sweep):
+    from shoulder_drake.forces.stability import LoadDependentRatioCriterion
+
+    lo, hi = (0.6,) * 8, (0.3,) * 8
+    crit = LoadDependentRatioCriterion((100.0, 500.0), (lo, hi))
+    assert crit.at(300.0).limits == pytest.approx((0.45,) * 8)
+    assert crit.at(50.0).limits == pytest.approx(lo) and crit.at(900.0).limits == pytest.approx(hi)
+    prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose))
+    s = solve_qp(prob, "sum-stress2", crit)
+    assert s.status == "optimal" and s.stable
+    assert s.stability_limit == pytest.approx(crit.at(s.compression_N).limit(s.stability_direction_rad))
+    with pytest.raises(sd.InputError, match="compressions"):
+        LoadDependentRatioCriterion((500.0, 100.0), (lo, hi))

@@ -65,6 +65,29 @@ def _stability_rows(problem: ForceProblem, criterion) -> tuple[np.ndarray, np.nd
 
 
 def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=None) -> ForceSolution:
+    """Solve one static-optimisation criterion (see :func:`_solve_qp`).
+
+    A :class:`~.stability.LoadDependentRatioCriterion` is handled by a short
+    fixed point: the cone is built from the limits at the compression of the
+    previous solution (first the unconstrained one) until the solution is
+    stable under the limits at its own compression (at most 5 passes).
+    """
+    from .stability import LoadDependentRatioCriterion
+
+    if not isinstance(stability, LoadDependentRatioCriterion):
+        return _solve_qp(problem, method, stability)
+    t0 = time.perf_counter()
+    sol = _solve_qp(problem, method, None)
+    for _ in range(5):
+        if sol.status not in ("optimal",) or (problem.glenoid is not None and
+                                               stability.evaluate(problem.glenoid, sol.joint_reaction_J).stable):
+            break
+        sol = _solve_qp(problem, method, stability.at(max(sol.compression_N, stability.compressions_N[0])))
+    return make_solution(problem, method, sol.status, sol.forces_N, stability, time.perf_counter() - t0,
+                         **dict(sol.details))
+
+
+def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=None) -> ForceSolution:
     """Solve one static-optimisation criterion.
 
     Parameters

@@ -112,6 +112,43 @@ class RatioCriterion:
 
 
 @dataclass(frozen=True)
+class LoadDependentRatioCriterion:
+    """Directional limits that depend on the compression (a table over compressions).
+
+    The contact model's stability ratio falls as the compression grows
+    (compliant cartilage and labrum), so the limit for a joint reaction is
+    taken at that reaction's own compression: linear interpolation between
+    the tabulated compressions, clamped at the ends.
+
+    Parameters
+    ----------
+    compressions_N : (m,) increasing compressions, N
+    limits : (m, k) directional limits at each compression (k >= 8)
+    """
+
+    compressions_N: tuple[float, ...]
+    limits: tuple[tuple[float, ...], ...]
+    name: str = "ratio (load-dependent)"
+
+    def __post_init__(self) -> None:
+        c = finite_array("compressions_N", self.compressions_N, (None,))
+        lim = finite_array("limits", self.limits, (len(c), None))
+        if len(c) < 1 or np.any(np.diff(c) <= 0) or lim.shape[1] < 8:
+            raise InputError(f"need increasing compressions and >= 8 limits per row, given {c.tolist()}, "
+                             f"{lim.shape}.")
+
+    def at(self, compression_N: float) -> RatioCriterion:
+        c = np.asarray(self.compressions_N, float)
+        lim = np.asarray(self.limits, float)
+        row = np.array([np.interp(compression_N, c, lim[:, j]) for j in range(lim.shape[1])])
+        return RatioCriterion(tuple(row), name=self.name)
+
+    def evaluate(self, glenoid: Glenoid, F_J: np.ndarray) -> StabilityEval:
+        c, _, _ = glenoid_components(glenoid, F_J)
+        return self.at(max(c, self.compressions_N[0])).evaluate(glenoid, F_J)
+
+
+@dataclass(frozen=True)
 class GeometricCriterion:
     """Stable if the joint reaction's line, through the head centre, meets the
     glenoid plane inside the rim outline (thesis's geometric criterion); the
@@ -174,5 +211,5 @@ def make_criterion(name: str | None, limits=None):
     raise InputError(f"stability must be one of ['none', 'geometric', 'ratio'], given {name!r}.")
 
 
-__all__ = ["RatioCriterion", "GeometricCriterion", "StabilityEval", "glenoid_components", "make_criterion",
+__all__ = ["RatioCriterion", "LoadDependentRatioCriterion", "GeometricCriterion", "StabilityEval", "glenoid_components", "make_criterion",
            "DIRECTION_NAMES", "DIRECTION_ANGLES", "DEFAULT_LIMITS"]

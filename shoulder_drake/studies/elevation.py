@@ -25,6 +25,9 @@ from ..anatomy.model import Anatomy
 from ..errors import InputError
 from ..forces import METHODS, ForceProblem, arm_weight, solve_forces
 
+#: Compressions at which the contact model's stability ratios are tabulated, N.
+STABILITY_COMPRESSIONS_N = (50.0, 200.0, 400.0, 700.0)
+
 #: Body weight used for %BW figures when none is given, kg.
 DEFAULT_BODY_MASS_KG = 75.0
 
@@ -107,15 +110,16 @@ def elevation(anatomy: Anatomy, elevations_rad: Sequence[float], methods: Sequen
     disable : segments that cannot act (e.g. a cuff tear: ``("SSP1", "SSP2")``)
     body_mass_kg : for the joint reaction in body weights
     articular : ArticularParameters (labrum, version, defects); default calibrated
-    stability : ``ratio`` (the contact model's computed limits, enforced),
-        ``none`` (judged by them, not enforced)
+    stability : ``ratio`` (the contact model's computed limits, tabulated over
+        :data:`STABILITY_COMPRESSIONS_N` and taken at each reaction's own
+        compression, enforced), ``none`` (judged by them, not enforced)
     processes : for the wrapping sweep and the stability-ratio sweep
     """
     from ..contact.articular import ArticularParameters
     from ..contact.equilibrium import solve_equilibrium
     from ..contact.plant import build_plant
     from ..contact.stability import stability_ratios
-    from ..forces.stability import RatioCriterion
+    from ..forces.stability import LoadDependentRatioCriterion
     from ..wrapping import wrap_many
 
     for m in methods:
@@ -136,8 +140,11 @@ def elevation(anatomy: Anatomy, elevations_rad: Sequence[float], methods: Sequen
 
     t0 = time.perf_counter()
     cp = build_plant(anatomy, params)
-    limits = stability_ratios(cp, processes=max(1, processes)).limits
-    crit = RatioCriterion(limits, name="ratio (contact model)")
+    # The model's stability ratio falls with compression, so the limits are
+    # tabulated over the compressions the study meets.
+    table = tuple(stability_ratios(cp, c, processes=max(1, processes)).limits for c in STABILITY_COMPRESSIONS_N)
+    crit = LoadDependentRatioCriterion(STABILITY_COMPRESSIONS_N, table, name="ratio (contact model, load-dependent)")
+    limits = table[0]
     timings["contact_build_and_stability_ratios"] = time.perf_counter() - t0
     say(f"study: contact model and stability ratios {timings['contact_build_and_stability_ratios']:.1f} s")
     t0 = time.perf_counter()
@@ -185,6 +192,7 @@ def elevation(anatomy: Anatomy, elevations_rad: Sequence[float], methods: Sequen
         "elevations_deg": [float(np.degrees(e)) for e in elevations_rad], "hand_load_N": hand_load_N,
         "arm_weight": "35 N at 0.3 m, 2:1 rhythm", "disable": list(disable), "body_mass_kg": body_mass_kg,
         "stability": stability, "articular": asdict(params),
+        "stability_compressions_N": list(STABILITY_COMPRESSIONS_N),
     }
     return ElevationStudy(anatomy.muscle_ids, tuple(rows), parameters, tuple(limits),
                           np.array([p.moment_arms_m for p in sweep]), timings)

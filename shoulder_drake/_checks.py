@@ -59,6 +59,13 @@ def finite_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.
     return a
 
 
+def readonly(a, dtype=float) -> np.ndarray:
+    """A copy of ``a`` (as ``dtype``) that cannot be written (arrays inside frozen results)."""
+    a = np.array(a, dtype=dtype)
+    a.flags.writeable = False
+    return a
+
+
 def choice(name: str, value: object, allowed: Iterable[str]) -> str:
     """Return ``value`` if it is one of ``allowed`` (strings)."""
     allowed = list(allowed)

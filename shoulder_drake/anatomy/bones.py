@@ -25,7 +25,7 @@ import igl
 import numpy as np
 import trimesh
 
-from .._checks import finite_array
+from .._checks import finite_array, readonly
 from ..errors import InputError
 
 #: Face region codes on a refined mesh.
@@ -106,12 +106,6 @@ def loop_subdivide(vertices: np.ndarray, faces: np.ndarray, levels: int = 1) -> 
         ])
         V = np.vstack([even, odd])
     return V, F
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.flags.writeable = False
-    return a
 
 
 def file_sha256(path: str | Path) -> str:
@@ -197,8 +191,8 @@ class BoneMesh:
         """Refine a registered mesh; regions start all-wrapping."""
         v, f = np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64)
         rv, rf = loop_subdivide(v, f, int(subdivisions))
-        return cls(name, _frozen(v), _frozen(f), _frozen(np.asarray(rv, float)),
-                   _frozen(np.asarray(rf, np.int64)), _frozen(np.zeros(len(rf), np.int8)), source, sha256)
+        return cls(name, readonly(v), readonly(f, np.int64), readonly(rv),
+                   readonly(rf, np.int64), readonly(np.zeros(len(rf)), np.int8), source, sha256)
 
     def with_regions(self, face_region: np.ndarray, exclusions: tuple = ()) -> "BoneMesh":
         """Copy with face region codes (F,) int and the excluded volumes they came from."""
@@ -206,7 +200,7 @@ class BoneMesh:
         if r.shape != (len(self.refined_faces),):
             raise InputError(f"face_region must have shape ({len(self.refined_faces)},), given {r.shape}.")
         return BoneMesh(self.name, self.vertices, self.faces, self.refined_vertices, self.refined_faces,
-                        _frozen(r), self.source, self.sha256, tuple(exclusions))
+                        readonly(r, np.int8), self.source, self.sha256, tuple(exclusions))
 
     # -- queries -----------------------------------------------------------
     @property

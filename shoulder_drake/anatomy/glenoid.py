@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .._checks import readonly
 from ..errors import ModelError
 from .bones import REGION_ACROMION, REGION_CORACOID, REGION_WRAP, BoneMesh
 from .regions import HalfSpaceRegion
@@ -163,11 +164,11 @@ def detect_glenoid(scapula: BoneMesh, head_radius: float,
     outline = bone_center + in_plane
     height = float(np.ptp(in_plane @ s))
     width = float(np.ptp(in_plane @ ant))
-    ro = _readonly
+    ro = readonly
     return Glenoid(
         center_m=ro(-head_radius * n), normal=ro(n), superior=ro(s), anterior=ro(ant), rim_outline_m=ro(outline),
         height_m=height, width_m=width, bone_center_m=ro(bone_center), mesh_center_m=ro(mesh_center),
-        mesh_offset_m=float(np.linalg.norm(mesh_center)), clearance_m=float(clearance), face_mask=ro(mask))
+        mesh_offset_m=float(np.linalg.norm(mesh_center)), clearance_m=float(clearance), face_mask=readonly(mask, bool))
 
 
 def excluded_regions(glenoid: Glenoid) -> tuple[HalfSpaceRegion, HalfSpaceRegion]:
@@ -191,7 +192,7 @@ def excluded_regions(glenoid: Glenoid) -> tuple[HalfSpaceRegion, HalfSpaceRegion
         # Each row (k, t) means k . (p - c) >= t, i.e. (-k) . p <= -t - k . c.
         N = np.array([-k for k, _ in rows])
         d = np.array([-(t + float(k @ c)) for k, t in rows])
-        return HalfSpaceRegion(name, _readonly(N), _readonly(d))
+        return HalfSpaceRegion(name, readonly(N), readonly(d))
 
     acromion = region("acromion", [(s, h / 2 + 0.004), (n, -0.012), (-a, 0.005)])
     coracoid = region("coracoid", [(a, 0.006), (s, 0.0), (n, -0.045)])
@@ -211,12 +212,6 @@ def label_scapula_regions(scapula: BoneMesh, glenoid: Glenoid) -> tuple[np.ndarr
     code[regions[1].contains(cen)] = REGION_CORACOID
     code[glenoid.face_mask] = REGION_WRAP
     return code, regions
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a)
-    a.flags.writeable = False
-    return a
 
 
 __all__ = ["Glenoid", "detect_glenoid", "label_scapula_regions", "excluded_regions", "GLENOID_CARTILAGE_CLEARANCE_M"]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from .._checks import finite_array
+from .._checks import finite_array, readonly
 from ..errors import InputError
 from ..resources import find_resource
 from .bones import BoneMesh, file_sha256, load_mesh
@@ -196,10 +196,10 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
         MuscleSegment(
             id=r.id, name=r.name, muscle=r.muscle, group=r.group, pcsa_m2=r.pcsa_mm2 * 1e-6,
             fmax_N=SPECIFIC_TENSION_PA * r.pcsa_mm2 * 1e-6, insertion_body=r.insertion_body,
-            origin_body=r.origin_body, p_H_insertion=_ro(ins_snap[k]), p_J_origin=_ro(org_snap[k]),
-            p_H_insertion_table=_ro(ins_tab[k]), p_J_origin_table=_ro(org_tab[k]),
+            origin_body=r.origin_body, p_H_insertion=readonly(ins_snap[k]), p_J_origin=readonly(org_snap[k]),
+            p_H_insertion_table=readonly(ins_tab[k]), p_J_origin_table=readonly(org_tab[k]),
             insertion_snap_m=float(ins_d[k]), origin_snap_m=float(org_d[k]),
-            initial_direction=_ro(r.initial_direction), table4_label=r.table4_label,
+            initial_direction=readonly(r.initial_direction), table4_label=r.table4_label,
         )
         for k, r in enumerate(rows)
     )
@@ -207,21 +207,15 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
     residuals = tuple(PointResidual(r.id, "insertion", "humerus", float(dist[k])) for k, r in enumerate(on_h)) + \
         tuple(PointResidual(r.id, "origin", "scapula", float(dist[n_h + k])) for k, r in enumerate(on_s))
     registration = Registration(
-        scale=scale, humerus_length_m=humerus_length, R_JH_mesh=_ro(R_h @ R), R_J_scapula_mesh=_ro(R_s @ R),
-        p_mesh_head_center=_ro(head.center @ R), p_scapula_mesh_joint_center=_ro(c_s),
+        scale=scale, humerus_length_m=humerus_length, R_JH_mesh=readonly(R_h @ R), R_J_scapula_mesh=readonly(R_s @ R),
+        p_mesh_head_center=readonly(head.center @ R), p_scapula_mesh_joint_center=readonly(c_s),
         humerus_rms_m=float(np.sqrt(np.mean(dist[:n_h] ** 2))) if n_h else 0.0,
         scapula_rms_m=float(np.sqrt(np.mean(dist[n_h:] ** 2))) if len(on_s) else 0.0,
         humerus_axis_tilt_rad=tilt, residuals=residuals)
     digest = hashlib.sha256("".join(hashes).encode() + R.tobytes() + c_s.tobytes()).hexdigest()[:12]
     return Anatomy(
-        identifier=f"{label}@{digest}", humerus=humerus, scapula=scapula, head_center_m=_ro(np.zeros(3)),
+        identifier=f"{label}@{digest}", humerus=humerus, scapula=scapula, head_center_m=readonly(np.zeros(3)),
         head_radius_m=head.radius, glenoid=glenoid, muscles=muscles, registration=registration)
-
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a
 
 
 def mesh_in_frame(bone: BoneMesh, refined: bool = True) -> trimesh.Trimesh:

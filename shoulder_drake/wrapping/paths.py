@@ -39,7 +39,7 @@ import multiprocessing as mp
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from .._checks import positive
+from .._checks import positive, readonly
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
 from ..errors import InputError
@@ -389,9 +389,9 @@ class Wrapper:
             bodies_i = [BODY_NAMES[b] for i in range(n) for b in range(2) if touch[i, b]]
             cpts = np.array([pts[i + 1] for i in range(n) for b in range(2) if touch[i, b]]).reshape(-1, 3)
             path = MusclePath(
-                id=self.ids[k], points=_ro(pts), length_m=float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
-                contact_points=_ro(cpts), contact_bodies=tuple(bodies_i), exit_point_m=_ro(r),
-                line_of_action=_ro(u), moment_arm_vector_m=_ro(m), moment_arms_m=_ro(axes @ m),
+                id=self.ids[k], points=readonly(pts), length_m=float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
+                contact_points=readonly(cpts), contact_bodies=tuple(bodies_i), exit_point_m=readonly(r),
+                line_of_action=readonly(u), moment_arm_vector_m=readonly(m), moment_arms_m=readonly(axes @ m),
                 min_clearance_m=float(phi.min()), converged=bool(res.converged[j]),
                 iterations=int(iterations[j]),
             )
@@ -510,12 +510,6 @@ def _flag(path: MusclePath, prev: MusclePath, o: WrapOptions, rotvec: np.ndarray
     if not event:
         return path
     return MusclePath(**{**path.__dict__, "route_event": event})
-
-
-def _ro(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a
 
 
 _WRAPPERS: dict[tuple, Wrapper] = {}

@@ -189,10 +189,11 @@ def cmd_paths(args: argparse.Namespace) -> int:
 def _load_from_args(args: argparse.Namespace, pose):
     from .forces import loads
 
+    from .anatomy.frames import thorax_to_joint
+
     frame = getattr(args, "frame", "thorax")
     if args.torque_Nm is not None:
-        t = args.torque_Nm if frame == "joint" else __import__("shoulder_drake").thorax_to_joint(
-            args.torque_Nm, pose.elevation)
+        t = args.torque_Nm if frame == "joint" else thorax_to_joint(args.torque_Nm, pose.elevation)
         load = loads.torque(t, label=f"torque {args.torque_Nm.tolist()} N m ({frame})")
     elif args.force_N is not None:
         if args.point_m is None:
@@ -204,6 +205,13 @@ def _load_from_args(args: argparse.Namespace, pose):
     else:
         load = loads.arm_weight(pose, hand_load_N=args.hand_load_N)
     return load
+
+
+def _add_method_args(p: argparse.ArgumentParser, method_help: str | None = None) -> None:
+    from .forces import METHODS
+
+    p.add_argument("--method", choices=METHODS, default="asfe", help=method_help)
+    p.add_argument("--stability", choices=["none", "geometric", "ratio"], default="none")
 
 
 def _add_load_args(p: argparse.ArgumentParser) -> None:
@@ -269,7 +277,8 @@ def cmd_forces(args: argparse.Namespace) -> int:
 
 
 def _solve_forces_for(args, a, pose):
-    """Muscle forces for the equilibrium command: from --forces-json, or solved with --method."""
+    """(ForceSolution, Load, MusclePaths) for the equilibrium command: forces from --forces-json,
+    or solved with --method."""
     from .forces import ForceProblem, solve_forces
     from .wrapping import wrap
 
@@ -291,8 +300,8 @@ def _solve_forces_for(args, a, pose):
         if unknown:
             raise InputError(f"--forces-json names unknown muscle ids {unknown}; known ids are {list(problem.ids)}.")
         F = np.array([float(forces.get(i, 0.0)) for i in problem.ids])
-        return make_solution(problem, "given", "given", F, None, 0.0), load
-    return solve_forces(problem, args.method, args.stability), load
+        return make_solution(problem, "given", "given", F, None, 0.0), load, paths
+    return solve_forces(problem, args.method, args.stability), load, paths
 
 
 def cmd_equilibrium(args: argparse.Namespace) -> int:
@@ -303,13 +312,12 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     a = _anatomy(args)
     pose = _pose(args)
-    sol, load = _solve_forces_for(args, a, pose)
+    sol, load, paths = _solve_forces_for(args, a, pose)
     cp = build_plant(a, ArticularParameters(labrum=not args.no_labrum))
     if args.free_rotations:
         from .contact.equilibrium import MuscleMomentModel, solve_equilibrium_free
-        from .wrapping import wrap
 
-        eq = solve_equilibrium_free(cp, pose.R_JH, MuscleMomentModel.from_solution(wrap(a, pose), sol, load, pose))
+        eq = solve_equilibrium_free(cp, pose.R_JH, MuscleMomentModel.from_solution(paths, sol, load, pose))
     else:
         eq = solve_equilibrium(cp, pose.R_JH, sol.joint_reaction_J)
     rep = {
@@ -435,8 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .forces import METHODS
 
     p = sub.add_parser("forces", help="muscle forces by ASFE or a QP criterion at one pose and load")
-    p.add_argument("--method", choices=METHODS, default="asfe")
-    p.add_argument("--stability", choices=["none", "geometric", "ratio"], default="none")
+    _add_method_args(p)
     _add_pose_args(p)
     _add_load_args(p)
     _add_anatomy_args(p)
@@ -444,8 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_forces)
 
     p = sub.add_parser("equilibrium", help="static equilibrium of the humeral head under muscle forces and a load")
-    p.add_argument("--method", choices=METHODS, default="asfe", help="force method (ignored with --forces-json)")
-    p.add_argument("--stability", choices=["none", "geometric", "ratio"], default="none")
+    _add_method_args(p, "force method (ignored with --forces-json)")
     p.add_argument("--forces-json", metavar="FILE", help="muscle forces: JSON {id: N} or a `forces --json` output")
     p.add_argument("--no-labrum", action="store_true", help="remove the labrum")
     p.add_argument("--free-rotations", action="store_true",

@@ -74,15 +74,12 @@ def main(argv=None) -> int:
     n, s, an = cp.articular.normal, cp.articular.superior, cp.articular.anterior
     e = solve_equilibrium(cp, np.eye(3), -400 * n + 80 * s)
     cp.set_pose(np.eye(3), e.translation_J)
-    _, infos = cp.contact()
     fig, ax = plt.subplots(figsize=(6.5, 7))
-    for info in infos:
-        cs = info.contact_surface()
-        mesh, field = cs.tri_mesh_W(), cs.tri_e_MN()
-        V = np.array([mesh.vertex(i) for i in range(mesh.num_vertices())])
-        T = np.array([[mesh.element(i).vertex(k) for k in range(3)] for i in range(mesh.num_elements())])
-        p = np.array([field.EvaluateAtVertex(i) for i in range(mesh.num_vertices())]) * 1e-6
-        tpc = ax.tripcolor(V @ an * 1e3, V @ s * 1e3, T, p, shading="gouraud", cmap="viridis")
+    vmax = max(float(ps.pressure_Pa.max()) for ps in cp.pressure_surfaces()) * 1e-6
+    for ps in cp.pressure_surfaces():
+        V = ps.vertices_J
+        tpc = ax.tripcolor(V @ an * 1e3, V @ s * 1e3, ps.triangles, ps.pressure_Pa * 1e-6, shading="gouraud",
+                           cmap="viridis", vmin=0.0, vmax=vmax)
     rim = cp.articular.outline_2d * 1e3
     ax.plot(np.r_[rim[:, 1], rim[0, 1]], np.r_[rim[:, 0], rim[0, 0]], "w-", lw=1)
     fig.colorbar(tpc, ax=ax, label="pressure (MPa)")

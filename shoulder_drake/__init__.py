@@ -6,18 +6,26 @@ Pipeline: ``anatomy`` -> ``wrapping`` -> ``forces`` -> ``contact`` ->
 
 from __future__ import annotations
 
+__version__ = "0.1.0"  # before the imports: the studies stamp it into their outputs
+
 from .anatomy import (
     Anatomy, BoneMesh, Glenoid, MotionAxes, MuscleSegment, Pose, Registration, load_anatomy,
     read_muscle_table, rhythm_rotation, thorax_to_joint,
 )
+from .contact import ArticularParameters
 from .errors import InputError, ModelError, ShoulderDrakeError, SolverError
+from .forces import (
+    METHODS, ASFEParameters, ForceProblem, ForceSolution, Load, RatioCriterion, arm_weight, force_at, solve_forces,
+    thorax_load, torque,
+)
+from .studies import ElevationStudy, StudyRow, elevation
 from .wrapping import MusclePath, MusclePaths, WrapOptions, moment_arm_identity, wrap, wrap_many
-
-__version__ = "0.1.0"
 
 __all__ = [
     "__version__", "Anatomy", "BoneMesh", "Glenoid", "MotionAxes", "MuscleSegment", "Pose", "Registration",
     "load_anatomy", "read_muscle_table", "rhythm_rotation", "thorax_to_joint",
     "ShoulderDrakeError", "InputError", "ModelError", "SolverError",
     "MusclePath", "MusclePaths", "WrapOptions", "wrap", "wrap_many", "moment_arm_identity",
+    "METHODS", "ASFEParameters", "ForceProblem", "ForceSolution", "Load", "RatioCriterion", "arm_weight", "force_at",
+    "solve_forces", "thorax_load", "torque", "ArticularParameters", "elevation", "ElevationStudy", "StudyRow",
 ]

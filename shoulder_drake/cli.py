@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import ShoulderDrakeError
+from .errors import InputError, ShoulderDrakeError
 
 
 def _vec(text: str) -> np.ndarray:
@@ -24,6 +24,13 @@ def _vec(text: str) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise argparse.ArgumentTypeError(f"expected three finite comma-separated numbers, given {text!r}")
     return v
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        return [float(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, given {text!r}") from None
 
 
 def _add_anatomy_args(p: argparse.ArgumentParser) -> None:
@@ -288,7 +295,6 @@ def _solve_forces_for(args, a, pose):
     if args.forces_json:
         from pathlib import Path
 
-        from .errors import InputError
         from .forces.results import make_solution
 
         try:
@@ -374,31 +380,78 @@ def cmd_elevation(args: argparse.Namespace) -> int:
 
     a = _anatomy(args)
     lo, hi, step = args.elevations_deg
+    if not (np.isfinite([lo, hi, step]).all() and step > 0 and hi >= lo):
+        raise InputError(f"--elevations-deg needs FROM <= TO and STEP > 0, given {lo:g} {hi:g} {step:g}.")
     elev = np.radians(np.arange(lo, hi + 1e-9, step))
     params = ArticularParameters(labrum=not args.no_labrum, version_rad=float(np.radians(args.glenoid_version_deg)))
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    disable = [m.strip() for m in args.disable.split(",") if m.strip()]
+    methods = _split(args.methods)
+    disable = _split(args.disable)
     st = elevation(a, elev, methods, hand_load_N=args.hand_load_N, disable=disable, articular=params,
-                   body_mass_kg=args.body_mass_kg, processes=args.processes, progress=not args.json)
+                   body_mass_kg=args.body_mass_kg, stability=args.stability, stability_margin=args.stability_margin,
+                   stability_compressions_N=args.stability_compressions_N, processes=args.processes,
+                   cache=not args.no_cache, progress=not args.json)
     out = Path(args.out)
     files = st.write(out) + write_figures(st, out)
     rep = {"files": [str(f) for f in files], "timings_s": st.timings_s, "parameters": st.parameters}
     if args.json:
         _print_json(rep)
-    else:
-        print(f"{'method':16} {'elev':>5} {'reaction N':>10} {'%BW':>5} {'SR':>5} {'RC %':>5} {'sup mm':>7} {'ant mm':>7} "
-              "equilibrium")
-        for r in st.rows:
-            print(f"{r.method:16} {r.elevation_deg:5.0f} {r.joint_reaction_N:10.1f} {100 * r.joint_reaction_bw:5.0f} "
-                  f"{r.stability_ratio:5.2f} {100 * r.rc_supplement_fraction:5.1f} {r.translation_superior_mm:7.3f} "
-                  f"{r.translation_anterior_mm:7.3f} {r.equilibrium_status}")
-        print(f"wrote {len(files)} files to {out}; total {st.timings_s['total']:.1f} s "
-              f"(wrapping {st.timings_s['wrapping']:.1f}, forces {st.timings_s['forces']:.1f}, "
-              f"equilibrium {st.timings_s['equilibrium']:.1f})")
+        return 0
+    print(f"{'method':16} {'elev':>5} {'reaction N':>10} {'%BW':>5} {'SR':>5} {'limit':>5} {'RC %':>5} "
+          f"{'sup mm':>7} {'ant mm':>7} equilibrium")
+    for r in st.rows:
+        print(f"{r.method:16} {r.elevation_deg:5.0f} {r.joint_reaction_N:10.1f} {100 * r.joint_reaction_bw:5.0f} "
+              f"{r.stability_ratio:5.2f} {r.stability_limit:5.2f} {100 * r.rc_supplement_fraction:5.1f} "
+              f"{r.translation_superior_mm:7.3f} {r.translation_anterior_mm:7.3f} {r.equilibrium_status}")
+    t = st.timings_s
+    print(f"wrote {len(files)} files to {out}; study {t['total']:.1f} s (contact model {t['contact_build']:.1f}, "
+          f"stability table {t['stability_table']:.1f}, wrapping {t['wrapping']:.1f}, forces {t['forces']:.1f}, "
+          f"equilibrium {t['equilibrium']:.1f})")
     return 0
 
 
-BENCHES = ("wrapping", "forces", "contact")
+def _split(text: str) -> list[str]:
+    return [m.strip() for m in text.split(",") if m.strip()]
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .contact.articular import ArticularParameters
+    from .studies.scene import screenshot, show, solve_pose
+
+    a = _anatomy(args)
+    if not (np.isfinite(args.elevation_deg) and 0.0 <= args.elevation_deg <= 120.0):
+        raise InputError(f"--elevation-deg must be within 0..120 deg, given {args.elevation_deg!r}.")
+    params = ArticularParameters(labrum=not args.no_labrum, version_rad=float(np.radians(args.glenoid_version_deg)))
+    scene = solve_pose(a, float(np.radians(args.elevation_deg)), args.method, hand_load_N=args.hand_load_N,
+                       disable=_split(args.disable), articular=params)
+    mc = show(scene, port=args.port)
+    r = scene.row
+    print(f"meshcat: {mc.web_url()}", flush=True)
+    print(f"{r.method} at {r.elevation_deg:g} deg elevation: reaction {r.joint_reaction_N:.1f} N "
+          f"({100 * r.joint_reaction_bw:.0f} % BW), stability ratio {r.stability_ratio:.2f} (limit "
+          f"{r.stability_limit:.2f}), head {r.translation_superior_mm:+.2f} mm superior / "
+          f"{r.translation_anterior_mm:+.2f} mm anterior ({r.equilibrium_status}), contact "
+          f"{r.contact_area_mm2:.0f} mm^2, peak {r.peak_pressure_MPa:.1f} MPa", flush=True)
+    print("muscles: tube radius and colour (grey silent -> yellow -> red) by F/Fmax; contact: viridis pressure "
+          "0-10 MPa; black: joint reaction (1 mm per 20 N)", flush=True)
+    if args.screenshot:
+        png = screenshot(mc.web_url(), Path(args.screenshot))
+        print(f"screenshot: {png}", flush=True)
+        if args.duration is None:
+            return 0
+    try:
+        if args.duration is None:
+            print("serving; Ctrl-C to stop", flush=True)
+            while True:
+                time.sleep(3600)
+        time.sleep(max(0.0, args.duration))
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+BENCHES = ("wrapping", "forces", "contact", "study")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -414,6 +467,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .contact.bench import bench_contact
 
         rep = bench_contact()
+    elif args.stage == "study":
+        from .studies.bench import bench_study
+
+        rep = bench_study()
     else:  # pragma: no cover - argparse restricts the choices
         raise AssertionError(args.stage)
     if args.json:
@@ -473,17 +530,40 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("elevation", help="integrated study: forces, stability and head translation through elevation")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder (CSV, JSON, PNG)")
-    p.add_argument("--methods", default="asfe", metavar="M1,M2", help=f"force methods, of {list(METHODS)}")
+    p.add_argument("--methods", default=",".join(METHODS), metavar="M1,M2",
+                   help=f"force methods, of {list(METHODS)} (default all)")
     p.add_argument("--elevations-deg", nargs=3, type=float, default=(0.0, 80.0, 10.0), metavar=("FROM", "TO", "STEP"))
     p.add_argument("--disable", default="", metavar="IDS", help="segments that cannot act, e.g. SSP1,SSP2")
     p.add_argument("--no-labrum", action="store_true")
     p.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
     p.add_argument("--hand-load-N", type=float, default=0.0, metavar="N")
     p.add_argument("--body-mass-kg", type=float, default=75.0, metavar="KG")
+    p.add_argument("--stability", choices=["ratio", "none"], default="ratio",
+                   help="ratio: enforce the contact model's stability ratios; none: judge only")
+    p.add_argument("--stability-margin", type=float, default=0.95, metavar="F",
+                   help="fraction of the computed stability ratio enforced (0 < F <= 1)")
+    p.add_argument("--stability-compressions-N", metavar="C1,C2", type=_numbers, default=None,
+                   help="compressions at which the limits are computed, N, used as given (e.g. 50: the thesis's "
+                        "fixed 50 N limits); default 50,250,600,1200, extended as needed")
     p.add_argument("--processes", type=int, default=2, metavar="N")
+    p.add_argument("--no-cache", action="store_true", help="recompute the stability table instead of reusing it")
     _add_anatomy_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_elevation)
+
+    p = sub.add_parser("view", help="3-D Meshcat view of one pose: bones, muscle forces, contact pressure")
+    p.add_argument("--method", choices=METHODS, default="asfe",
+                   help="force method (with the contact model's stability limits, as in the study)")
+    p.add_argument("--elevation-deg", metavar="DEG", type=float, default=45.0, help="GH elevation, scapular plane")
+    p.add_argument("--hand-load-N", type=float, default=0.0, metavar="N")
+    p.add_argument("--disable", default="", metavar="IDS", help="segments that cannot act, e.g. SSP1,SSP2")
+    p.add_argument("--no-labrum", action="store_true")
+    p.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
+    p.add_argument("--port", type=int, default=None, metavar="P", help="server port (default: first free from 7000)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="serve for S seconds (default: until Ctrl-C)")
+    p.add_argument("--screenshot", metavar="PNG", help="save a headless-Chromium screenshot of the page")
+    _add_anatomy_args(p)
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("bench", help="measure a stage's speed targets")
     p.add_argument("stage", choices=BENCHES)

@@ -31,4 +31,33 @@ def find_resource(relative: str) -> Path:
     return p
 
 
-__all__ = ["sdf_dir", "find_resource"]
+#: Packaged copies of the reference tables (``shoulder_drake/data/reference``).
+REFERENCE_TABLES = ("T1_stability_ratios", "T4_moment_arms", "T6_EMG_activity")
+
+
+def reference_rows(table: str) -> dict[str, dict[str, str]]:
+    """Rows of a packaged reference table by id (``T4-001``: {column: text}), citations included."""
+    import csv
+
+    if table not in REFERENCE_TABLES:
+        from .errors import InputError
+
+        raise InputError(f"table must be one of {list(REFERENCE_TABLES)}, given {table!r}.")
+    with (_PKG / "data" / "reference" / f"{table}.csv").open(newline="") as fh:
+        return {r["id"]: r for r in csv.DictReader(fh)}
+
+
+def short_citation(row: dict[str, str]) -> str:
+    """'Liu et al. 1997' from a reference row's ``source`` (first author and first year in it)."""
+    import re
+
+    src = row.get("source", "").strip().strip('"')
+    m = re.search(r"\b(19|20)\d\d\b", src)
+    head = src.split(",")[0].split()
+    year = f" {m.group(0)}" if m else ""
+    if len(head) > 3:  # no author list: the source starts with the title
+        return " ".join(head[:5]) + " ..." + year
+    return f"{head[0] if head else '?'} et al.{year}"
+
+
+__all__ = ["sdf_dir", "find_resource", "reference_rows", "short_citation", "REFERENCE_TABLES"]

@@ -107,9 +107,26 @@ def test_elevation_command_writes_outputs(capsys, tmp_path):
                  "sum-stress2", "--disable", "SSP1,SSP2", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     names = {p.rsplit("/", 1)[-1] for p in d["files"]}
-    assert {"elevation.csv", "elevation.json", "fig38_joint_reaction.png", "fig39_translations.png"} <= names
+    assert {"elevation.csv", "elevation.json", "fig36_moment_arms.png", "fig37_muscle_forces.png",
+            "fig38_joint_reaction.png", "fig39_translations.png", "fig40_rc_supplement.png"} <= names
     header = (tmp_path / "elevation.csv").read_text().splitlines()[1].split(",")
     for col in ("method", "elevation_deg", "joint_reaction_N", "translation_superior_mm", "translation_anterior_mm",
                 "rc_supplement_fraction", "stability_ratio", "force_SSP1_N"):
         assert col in header
     assert d["parameters"]["disable"] == ["SSP1", "SSP2"]
+
+
+def test_elevation_defaults_are_the_main_job():
+    from shoulder_drake.cli import build_parser
+    from shoulder_drake.forces import METHODS
+
+    args = build_parser().parse_args(["elevation", "--out", "x"])
+    assert args.methods.split(",") == list(METHODS)
+    assert tuple(args.elevations_deg) == (0.0, 80.0, 10.0) and args.stability == "ratio"
+
+
+def test_elevation_bad_range(capsys, tmp_path):
+    assert main(["elevation", "--out", str(tmp_path), "--elevations-deg", "40", "10", "10"]) == 2
+    assert "--elevations-deg" in capsys.readouterr().err
+    assert main(["elevation", "--out", str(tmp_path), "--methods", "asfe,nope"]) == 2
+    assert "method" in capsys.readouterr().err

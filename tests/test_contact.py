@@ -198,3 +198,53 @@ def test_free_rotation_equilibrium(anatomy, plant):
     assert np.linalg.norm(free.translation_J - fixed.translation_J) < 1e-4
     assert 0 < np.degrees(np.linalg.norm(free.rotation_rad)) < 3.0
     assert free.contact_area_m2 > 0 and free.peak_pressure_Pa > 0
+
+
+def test_pressure_surfaces_integrate_to_the_contact_force(plant):
+    # Physical identity: the pressure field over the contact surfaces (vertex
+    # values averaged per triangle, times the triangle's area vector) is the
+    # contact force Drake reports.
+    a = plant.articular
+    plant.set_pose(np.eye(3), -1.0e-4 * a.normal + 4e-4 * a.superior)
+    F, _ = plant.contact()
+    surfaces = plant.pressure_surfaces()
+    assert {s.name.split("::")[-1] for s in surfaces} == {"glenoid_cartilage", "labrum"}
+    total = np.zeros(3)
+    for s in surfaces:
+        V, T, p = s.vertices_J, s.triangles, s.pressure_Pa
+        assert np.all(p >= -1e-6) and T.min() >= 0 and T.max() < len(V)
+        area_vectors = 0.5 * np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
+        total += (p[T].mean(axis=1)[:, None] * area_vectors).sum(axis=0)
+    assert np.linalg.norm(total - F) <= 0.01 * np.linalg.norm(F)
+
+
+def test_polygon_and_triangle_surfaces_give_the_same_force(anatomy, plant):
+    from shoulder_drake.contact.plant import build_plant
+
+    tri = build_plant(anatomy, polygons=False)
+    for p in (-1e-4 * plant.articular.normal, -2e-4 * plant.articular.normal + 5e-4 * plant.articular.anterior):
+        plant.set_pose(np.eye(3), p)
+        tri.set_pose(np.eye(3), p)
+        F_poly, _ = plant.contact()
+        F_tri, _ = tri.contact()
+        assert np.linalg.norm(F_poly - F_tri) <= 1e-6 * np.linalg.norm(F_tri)
+
+
+def test_stability_table_is_cached_and_reproducible(plant, tmp_path):
+    import dataclasses
+
+    from shoulder_drake.contact.stability import stability_ratios, stability_table
+
+    cp = dataclasses.replace(plant, cache_folder=tmp_path)
+    a = plant.articular
+    frame = (a.normal, a.superior, a.anterior)
+    first = stability_table(cp, [60.0, 300.0], angles_deg=(0, 90), frame=frame)
+    assert len(list(tmp_path.glob("stability_*.json"))) == 2
+    again = stability_table(cp, [300.0, 60.0], angles_deg=(0, 90), frame=frame)
+    assert all(r.wall_time_s == 0.0 for r in again)
+    assert np.array_equal(again[1].ratios, first[0].ratios) and np.array_equal(again[0].ratios, first[1].ratios)
+    # Same numbers as the uncached call in the model's own frame, and the ratio falls with compression.
+    assert np.array_equal(stability_ratios(plant, 60.0, angles_deg=(0, 90)).ratios, first[0].ratios)
+    assert np.all(first[1].ratios < first[0].ratios)
+    with pytest.raises(ValueError, match="compressions_N"):
+        stability_table(cp, [0.0])

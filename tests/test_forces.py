@@ -157,12 +157,24 @@ def test_disabled_and_weakened_muscles(anatomy, sweep):
 def test_ratio_criterion():
     c = RatioCriterion()
     assert c.limit(0.0) == pytest.approx(DEFAULT_LIMITS[0])
-    assert c.limit(np.pi / 8) == pytest.approx(0.5 * (DEFAULT_LIMITS[0] + DEFAULT_LIMITS[1]))
+    # Half-way between two directions the chord gives cos(pi/8) x their harmonic mean.
+    l0, l1 = DEFAULT_LIMITS[:2]
+    assert c.limit(np.pi / 8) == pytest.approx(np.cos(np.pi / 8) * 2 * l0 * l1 / (l0 + l1))
+    # Equal limits: the inscribed regular octagon, and a point on every chord is on the curve.
+    eq = RatioCriterion((0.4,) * 8)
+    assert eq.limit(np.pi / 8) == pytest.approx(0.4 * np.cos(np.pi / 8))
+    for t in np.linspace(0, 2 * np.pi, 97):
+        k = int(t // (np.pi / 4)) % 8
+        p0 = c.limits[k] * np.array([np.cos(k * np.pi / 4), np.sin(k * np.pi / 4)])
+        p1 = c.limits[(k + 1) % 8] * np.array([np.cos((k + 1) * np.pi / 4), np.sin((k + 1) * np.pi / 4)])
+        v = c.limit(t) * np.array([np.cos(t), np.sin(t)])
+        d, w = p1 - p0, v - p0
+        assert abs(d[0] * w[1] - d[1] * w[0]) <= 1e-12
+    # The QP cone's halfspaces never admit a point outside the curve.
     normals, h = c.halfspaces()
-    # The polygon lies inside the interpolated limit curve.
     for t in np.linspace(0, 2 * np.pi, 97):
         v = c.limit(t) * np.array([np.cos(t), np.sin(t)])
-        assert np.max(normals @ (0.999 * v) - h) <= 1e-9 or np.max(normals @ v - h) > 0
+        assert np.max(normals @ (1.001 * v) - h) > 0
     with pytest.raises(sd.InputError, match="limits"):
         RatioCriterion((0.3,) * 5)
 
@@ -236,3 +248,21 @@ def test_load_dependent_ratio_criterion(anatomy, sweep):
     assert s.stability_limit == pytest.approx(crit.at(s.compression_N).limit(s.stability_direction_rad))
     with pytest.raises(sd.InputError, match="compressions"):
         LoadDependentRatioCriterion((500.0, 100.0), (lo, hi))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_hanging_arm_is_stabilised_by_the_cuff(anatomy, sweep, method):
+    # At 0 deg the arm weight has no moment about the head (M_ext = 0) but
+    # pulls the head along the glenoid: only compression from muscles whose
+    # moments cancel can hold it.  Every method must find such a set under
+    # the ratio criterion (ASFE through its cuff supplement) and report it
+    # balanced -- a tolerance relative to |M_ext| = 0 alone can never be met.
+    load = arm_weight(sweep[0].pose)
+    prob = ForceProblem.from_paths(anatomy, sweep[0], load)
+    assert np.linalg.norm(prob.external_moment) < 1e-9
+    sol = solve_forces(prob, method, RatioCriterion())
+    assert sol.status in ("optimal", "converged"), dict(sol.details)
+    assert sol.stable and sol.compression_N > 0
+    assert np.linalg.norm(sol.residual_moment_Nm) <= 1e-3 * np.linalg.norm(sol.forces_N @ np.abs(prob.moment_arms)) + 1e-6
+    if method == "asfe":
+        assert sol.rotator_cuff_supplement_fraction > 0

@@ -1,25 +1,144 @@
-"""The integrated elevation study (work in progress for issue 6): pipeline smoke test with real numbers."""
+"""The integrated elevation study: pipeline, physical identities, what-ifs, reproducibility, bad input."""
 
 from __future__ import annotations
+
+import csv
+import json
 
 import numpy as np
 import pytest
 
 import shoulder_drake as sd
+from shoulder_drake.errors import InputError
+
+pytest.importorskip("pydrake")
+
+from shoulder_drake.studies import elevation  # noqa: E402
+
+REQUIRED_COLUMNS = ("method", "elevation_deg", "joint_reaction_N", "translation_superior_mm",
+                    "translation_anterior_mm", "rc_supplement_fraction", "stability_ratio")
 
 
-def test_elevation_study_pipeline(tmp_path):
-    pytest.importorskip("pydrake")
-    from shoulder_drake.studies import elevation
+@pytest.fixture(scope="module")
+def anatomy():
+    return sd.load_anatomy()
 
-    a = sd.load_anatomy()
-    st = elevation(a, np.radians([10.0, 20.0]), methods=("asfe", "sum-stress2"), progress=False)
-    assert len(st.rows) == 4 and len(st.stability_limits) == 8
-    for r in st.rows:
+
+@pytest.fixture(scope="module")
+def study(anatomy):
+    return elevation(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"), progress=False)
+
+
+def test_rows_balance_and_seat(anatomy, study):
+    assert len(study.rows) == 6 and [r.method for r in study.rows[:3]] == ["asfe"] * 3
+    for r, sol, eq in zip(study.rows, study.solutions, study.equilibria):
         assert r.force_status in ("converged", "optimal")
+        # Enforced: the reaction within the contact model's limit times the margin.
+        assert r.stable and r.stability_ratio <= r.stability_limit * (1 + 1e-6)
+        # The seat found by the contact stage balances the reaction the forces stage produced.
         assert r.equilibrium_status == "converged"
-        assert r.joint_reaction_N > 100 and r.stable
-        assert abs(r.translation_superior_mm) < 1.0
-    paths = st.write(tmp_path)
-    text = paths[0].read_text()
-    assert a.identifier in text and "force_SSP1_N" in text and sd.__version__ in text
+        assert eq.residual_N <= 1e-3 * r.joint_reaction_N + 0.01
+        assert np.linalg.norm(eq.contact_force_J + sol.joint_reaction_J) <= 1e-3 * r.joint_reaction_N + 0.01
+        assert abs(r.translation_superior_mm) < 1.5 and abs(r.translation_anterior_mm) < 1.5
+        assert r.contact_area_mm2 > 0 and r.peak_pressure_MPa > 0
+        assert np.isclose(r.shear_N, np.hypot(r.superior_shear_N, r.anterior_shear_N))
+        assert np.isclose(r.joint_reaction_bw, r.joint_reaction_N / (75.0 * 9.81))
+    asfe = study.method_rows("asfe")
+    assert asfe[2].joint_reaction_N > asfe[1].joint_reaction_N > asfe[0].joint_reaction_N
+    for k in ("contact_build", "stability_table", "wrapping", "forces", "equilibrium", "total"):
+        assert study.timings_s[k] >= 0
+
+
+def test_limits_are_the_contact_model_ratios_times_the_margin(study):
+    lim = np.asarray(study.stability_limits)
+    comp = study.parameters["stability_compressions_N"]
+    assert lim.shape == (len(comp), 8) and list(comp) == sorted(comp)
+    # The ratio falls with compression in every direction.
+    assert np.all(np.diff(lim, axis=0) < 0)
+    r = study.rows[1]
+    assert r.stability_limit <= 0.95 * lim.max() + 1e-9
+
+
+def test_written_table_has_the_issue_columns_and_provenance(anatomy, study, tmp_path):
+    csv_path, json_path = study.write(tmp_path)
+    lines = csv_path.read_text().splitlines()
+    params = json.loads(lines[0][2:])
+    assert params["anatomy"] == anatomy.identifier and params["shoulder_drake_version"] == sd.__version__
+    assert params["articular"]["labrum"] is True and params["stability_margin"] == 0.95
+    assert params["elevations_deg"] == [0.0, 30.0, 60.0]
+    rows = list(csv.DictReader(lines[1:]))
+    assert len(rows) == 6
+    for c in REQUIRED_COLUMNS + tuple(f"force_{i}_N" for i in anatomy.muscle_ids):
+        assert c in rows[0], c
+    assert float(rows[1]["joint_reaction_N"]) == pytest.approx(study.rows[1].joint_reaction_N, rel=1e-5)
+    data = json.loads(json_path.read_text())
+    assert data["ids"] == list(anatomy.muscle_ids) and len(data["rows"]) == 6
+
+
+def test_same_numbers_run_to_run(anatomy, study):
+    from shoulder_drake.studies.bench import _numbers
+
+    again = elevation(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"), progress=False)
+    assert _numbers(again) == _numbers(study)
+
+
+def test_supraspinatus_tear_shifts_load_to_the_deltoid(anatomy):
+    ids = anatomy.muscle_ids
+    e = np.radians([30.0])
+    intact = elevation(anatomy, e, "sum-stress2", progress=False).rows[0]
+    torn = elevation(anatomy, e, "sum-stress2", disable=("SSP1", "SSP2"), progress=False).rows[0]
+    assert torn.forces_N[ids.index("SSP1")] == 0 and torn.forces_N[ids.index("SSP2")] == 0
+    deltoid = [ids.index(f"DEL{k}") for k in range(1, 7)]
+    assert sum(torn.forces_N[i] for i in deltoid) > sum(intact.forces_N[i] for i in deltoid)
+    assert torn.stable and torn.equilibrium_status == "converged"
+
+
+def test_labrum_removal_lowers_the_limits(anatomy):
+    from shoulder_drake.contact.articular import ArticularParameters
+
+    e = np.radians([30.0])
+    intact = elevation(anatomy, e, "asfe", progress=False)
+    bare = elevation(anatomy, e, "asfe", articular=ArticularParameters(labrum=False), progress=False)
+    assert np.all(np.asarray(bare.stability_limits) < np.asarray(intact.stability_limits))
+    assert bare.parameters["articular"]["labrum"] is False
+
+
+def test_heavy_loads_extend_the_stability_table(anatomy):
+    st = elevation(anatomy, np.radians([60.0]), "sum-stress2", hand_load_N=40.0, progress=False)
+    comp = st.parameters["stability_compressions_N"]
+    assert len(comp) > 4 and max(r.compression_N for r in st.rows) <= comp[-1]
+    assert len(st.stability_limits) == len(comp)
+
+
+def test_custom_load_callable_and_fixed(anatomy):
+    from shoulder_drake.forces import arm_weight
+
+    e = np.radians([30.0])
+    base = elevation(anatomy, e, "sum-force2", progress=False).rows[0]
+    same = elevation(anatomy, e, "sum-force2", load=lambda pose: arm_weight(pose), progress=False).rows[0]
+    assert same.joint_reaction_N == pytest.approx(base.joint_reaction_N, rel=1e-9)
+    fixed = arm_weight(sd.Pose(0.0, e[0], 0.0))
+    assert elevation(anatomy, e, "sum-force2", load=fixed, progress=False).rows[0].joint_reaction_N == \
+        pytest.approx(base.joint_reaction_N, rel=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(method="bogus"), "method"),
+    (dict(method=("asfe", "asfe")), "twice"),
+    (dict(method=()), "method"),
+    (dict(elevations_rad=[np.nan]), "elevations_rad"),
+    (dict(elevations_rad=[3.0]), "elevations_rad"),
+    (dict(elevations_rad=[]), "elevations_rad"),
+    (dict(stability="strong"), "stability"),
+    (dict(stability_margin=1.5), "stability_margin"),
+    (dict(disable=("NOPE",)), "disable"),
+    (dict(body_mass_kg=-3.0), "body_mass_kg"),
+    (dict(load="heavy"), "load"),
+    (dict(load=lambda p: None, hand_load_N=5.0), "hand_load_N"),
+])
+def test_bad_input_is_refused(anatomy, kwargs, match):
+    args = dict(elevations_rad=np.radians([30.0]), method="asfe")
+    args.update(kwargs)
+    e = args.pop("elevations_rad")
+    with pytest.raises(InputError, match=match):
+        elevation(anatomy, e, progress=False, **args)

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .._checks import readonly
-from ..errors import ModelError
+from ..errors import InputError, ModelError
 from .bones import REGION_ACROMION, REGION_CORACOID, REGION_WRAP, BoneMesh
 from .regions import HalfSpaceRegion
 
@@ -91,6 +91,24 @@ class Glenoid:
     def to_glenoid(self, v_J: np.ndarray) -> np.ndarray:
         """Vectors (..., 3) in J -> components (normal, superior, anterior)."""
         return np.asarray(v_J, float) @ np.column_stack([self.normal, self.superior, self.anterior])
+
+    def rotated(self, R: np.ndarray) -> "Glenoid":
+        """A copy turned by the rotation R (3, 3) about the head centre (J's origin).
+
+        The what-if glenoid of a version or inclination change: its frame,
+        centres and rim move; ``face_mask`` (which scapula faces are the
+        bony fossa) is kept.
+        """
+        import dataclasses
+
+        R = np.asarray(R, float)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+            raise InputError(f"R must be a proper 3x3 rotation, given {R.tolist()}.")
+        turn = lambda v: np.asarray(v, float) @ R.T  # noqa: E731 - rows of points or one vector
+        return dataclasses.replace(
+            self, center_m=turn(self.center_m), normal=turn(self.normal), superior=turn(self.superior),
+            anterior=turn(self.anterior), rim_outline_m=turn(self.rim_outline_m),
+            bone_center_m=turn(self.bone_center_m), mesh_center_m=turn(self.mesh_center_m))
 
     def outline_2d(self) -> np.ndarray:
         """(k, 2) rim outline in the glenoid plane, coordinates (s, a), m, about the centre."""

@@ -5,7 +5,8 @@ is applied in one of the glenoid-plane directions (0 = superior, 90 deg =
 anterior, ...).  The stability ratio is the peak shear / C.
 
 Displacement-controlled (default): the head centre is moved along the
-direction by delta in 0.25 mm steps; at each step the normal and the
+direction by delta in 0.5 mm steps (the curve is flat at its peak: 0.1 mm
+steps change the ratio by < 0.001); at each step the normal and the
 perpendicular in-plane positions are solved so the contact force presses
 back with C and has no sideways component; the contact force's component
 against the direction is the resisting shear.  Its peak over delta (the
@@ -19,6 +20,7 @@ few hundredths (tested).
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -74,7 +76,7 @@ def _direction(cp: ContactPlant, angle: float, frame=None) -> np.ndarray:
     return np.cos(angle) * s + np.sin(angle) * a
 
 
-def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50.0, step_m: float = 2.5e-4,
+def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50.0, step_m: float = 5e-4,
                        max_translation_m: float = 1.2e-2, frame=None) -> tuple[float, float]:
     """(peak shear / compression, tangential translation at the peak) in one direction.
 
@@ -101,9 +103,13 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
         return np.array([F @ n - C, F @ e]), F
 
     x = np.array([-2e-5, 0.0])
+    x_prev = None
     J = None
     best, best_delta, delta = 0.0, 0.0, 0.0
     while delta <= max_translation_m:
+        x_last = x.copy()
+        if x_prev is not None:  # secant predictor along the path: saves Newton steps
+            x = x + (x - x_prev)
         r, F = g(delta, x)
         if J is None:
             J = np.empty((2, 2))
@@ -111,8 +117,10 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
                 dx = np.zeros(2)
                 dx[k] = h
                 J[:, k] = (g(delta, x + dx)[0] - r) / h
+        converged = False
         for _ in range(30):
             if abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C:
+                converged = True
                 break
             try:
                 dx = -np.linalg.solve(J, r)
@@ -124,11 +132,14 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
             r_new, F_new = g(delta, x + dx)
             J = J + np.outer(r_new - r - J @ dx, dx) / (dx @ dx)
             x, r, F = x + dx, r_new, F_new
+        x_prev = x_last
         ratio = -(F @ d) / C
-        if ratio > best:
+        if converged and ratio > best:
             best, best_delta = ratio, delta
-        elif delta > best_delta + 1e-3 and ratio < best - 0.05:
-            break  # past the peak: the head is riding over the rim
+        elif best > 0 and delta > best_delta + 1e-3 and ratio < best - 0.05:
+            # Past a peak: the head is riding over the rim.  (Not before one:
+            # a turned socket can push the head forwards at first, ratio < 0.)
+            break
         delta += step_m
     return best, best_delta
 
@@ -157,39 +168,114 @@ _WORKER: ContactPlant | None = None
 
 
 def _work(args):
-    angle, C, method = args
+    angle, C, method, frame = args
     assert _WORKER is not None
     if method == "displacement":
-        return displacement_ratio(_WORKER, angle, C)
+        return displacement_ratio(_WORKER, angle, C, frame=frame)
     return force_ratio(_WORKER, angle, C), float("nan")
 
 
-def stability_ratios(cp: ContactPlant, compression_N: float = 50.0, angles_deg=ANGLES_DEG,
-                     method: str = "displacement", processes: int = 1) -> StabilityRatios:
-    """Stability ratios in the given directions (default the eight protocol directions)."""
+def _names(angles: np.ndarray) -> tuple[str, ...]:
+    return tuple(DIRECTION_NAMES[int(round(np.degrees(a) / 45)) % 8] if abs(np.degrees(a) % 45) < 1e-9
+                 else f"dir{np.degrees(a):g}" for a in angles)
+
+
+def _run_jobs(cp: ContactPlant, jobs: list, processes: int) -> list:
+    global _WORKER
+    _WORKER = cp
+    try:
+        if processes > 1 and len(jobs) > 1:
+            with ProcessPoolExecutor(max_workers=processes, mp_context=mp.get_context("fork")) as ex:
+                return list(ex.map(_work, jobs))
+        return [_work(j) for j in jobs]
+    finally:
+        _WORKER = None
+
+
+def _check_method(method: str) -> None:
     from ..errors import InputError
 
     if method not in ("displacement", "force"):
         raise InputError(f"method must be 'displacement' or 'force', given {method!r}.")
-    if not compression_N > 0:
-        raise InputError(f"compression_N must be positive, given {compression_N!r}.")
-    t0 = time.perf_counter()
+
+
+def stability_ratios(cp: ContactPlant, compression_N: float = 50.0, angles_deg=ANGLES_DEG,
+                     method: str = "displacement", processes: int = 1, frame=None) -> StabilityRatios:
+    """Stability ratios in the given directions (default the eight protocol directions).
+
+    ``frame`` = (n, s, a): compression axis and shear directions (default the
+    articular model's own; see :func:`displacement_ratio`).
+    """
+    return stability_table(cp, (compression_N,), angles_deg, method, processes, frame, cache=False)[0]
+
+
+#: Bump when the ratio computation changes, so cached tables are not reused.
+TABLE_VERSION = 3
+
+
+def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, method: str = "displacement",
+                    processes: int = 1, frame=None, cache: bool = True) -> tuple[StabilityRatios, ...]:
+    """Stability ratios at several compressions, all directions in one process pool.
+
+    Parameters
+    ----------
+    cp : ContactPlant
+    compressions_N : (m,) float, N, each > 0
+    angles_deg, method, frame : as :func:`stability_ratios`
+    processes : worker processes for the m x k sweeps
+    cache : reuse / store each row on disk next to the plant's cached meshes
+        (keyed by the anatomy, the articular parameters, the frame, the
+        compression and :data:`TABLE_VERSION`); rows read from the cache
+        report ``wall_time_s`` 0.
+
+    Returns
+    -------
+    tuple of StabilityRatios, one per compression
+    """
+    import hashlib
+    import json
+
+    from ..errors import InputError
+
+    _check_method(method)
+    Cs = [float(c) for c in np.atleast_1d(np.asarray(compressions_N, float))]
+    for c in Cs:
+        if not (np.isfinite(c) and c > 0):
+            raise InputError(f"compressions_N must be finite and positive, given {c!r}.")
     angles = np.radians(np.asarray(angles_deg, float))
-    jobs = [(float(a), float(compression_N), method) for a in angles]
-    global _WORKER
-    _WORKER = cp
-    try:
-        if processes > 1:
-            with ProcessPoolExecutor(max_workers=processes, mp_context=mp.get_context("fork")) as ex:
-                out = list(ex.map(_work, jobs))
-        else:
-            out = [_work(j) for j in jobs]
-    finally:
-        _WORKER = None
-    names = tuple(DIRECTION_NAMES[int(round(np.degrees(a) / 45)) % 8] if abs(np.degrees(a) % 45) < 1e-9
-                  else f"dir{np.degrees(a):g}" for a in angles)
-    return StabilityRatios(names, angles, np.array([o[0] for o in out]), np.array([o[1] for o in out]),
-                           float(compression_N), method, time.perf_counter() - t0)
+    fr = None if frame is None else tuple(tuple(float(x) for x in np.asarray(v, float)) for v in frame)
+
+    def path(c: float):
+        if not cache or cp.cache_folder is None:
+            return None
+        key = hashlib.sha256(repr((TABLE_VERSION, method, c, tuple(np.round(angles, 12)), fr)).encode()).hexdigest()
+        return cp.cache_folder / f"stability_{key[:16]}.json"
+
+    rows: dict[float, StabilityRatios] = {}
+    for c in Cs:
+        p = path(c)
+        if p is not None and p.exists():
+            d = json.loads(p.read_text())
+            rows[c] = StabilityRatios(_names(angles), angles, np.array(d["ratios"]), np.array(d["peak_translation_m"]),
+                                      c, method, 0.0)
+    todo = [c for c in Cs if c not in rows]
+    if todo:
+        t0 = time.perf_counter()
+        jobs = [(float(a), c, method, fr) for c in todo for a in angles]
+        out = _run_jobs(cp, jobs, processes)
+        wall = (time.perf_counter() - t0) / len(todo)
+        for i, c in enumerate(todo):
+            o = out[i * len(angles):(i + 1) * len(angles)]
+            r = StabilityRatios(_names(angles), angles, np.array([x[0] for x in o]), np.array([x[1] for x in o]),
+                                c, method, wall)
+            rows[c] = r
+            p = path(c)
+            if p is not None:
+                tmp = p.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(json.dumps({"compression_N": c, "ratios": r.ratios.tolist(),
+                                           "peak_translation_m": r.peak_translation_m.tolist()}))
+                tmp.replace(p)  # atomic, so a concurrent run never reads half a file
+    return tuple(rows[c] for c in Cs)
 
 
 def contact_criterion(cp: ContactPlant, compression_N: float = 50.0, processes: int = 2):

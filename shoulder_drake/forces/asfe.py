@@ -37,7 +37,8 @@ V to zero.  One *main loop*:
    clipped at Fmax and a segment that reaches Fmax is switched off for the
    rest of the run (Equ. 20).
 6. Update V; error = |V| (Equ. 22).  Stop with ``converged`` when
-   |V| <= ``tolerance`` * |M_ext| (default 0.1 %), ``infeasible`` when no
+   |V| <= ``tolerance`` * |M_ext| (default 0.1 %; |M_ext + F0 m| when the
+   ground-level cuff forces F0 start it off larger), ``infeasible`` when no
    segment can act (the active set is empty, or a full pass changed nothing),
    ``not_converged`` after ``max_loops`` or when |V| has not fallen by
    0.01 % for ``stall_loops`` loops (forces growing in the null space of
@@ -107,8 +108,7 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
     T = len(thresholds)
     F = np.tile(np.minimum(F0, fmax), (T, 1))
     off = np.tile(~able, (T, 1)) | (F >= fmax)
-    ext = float(np.linalg.norm(problem.external_moment))
-    tol = p.tolerance * max(ext, 1e-12)
+    tol = _tolerance(problem, F0, p)
     V = problem.external_moment + F @ m  # (T, 3)
     status = [""] * T
     reason = [""] * T
@@ -130,7 +130,7 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
     best_loop = np.zeros(T, np.int64)
     while True:
         err = np.linalg.norm(V, axis=1)
-        stop(err <= tol, "converged", f"|V| <= tolerance {tol:.3g} N m ({p.tolerance:g} of |M_ext|)")
+        stop(err <= tol, "converged", f"|V| <= tolerance {tol:.3g} N m")
         improved = err < best_err * (1 - 1e-4)
         best_err = np.where(improved, err, best_err)
         best_loop = np.where(improved, loops, best_loop)
@@ -202,6 +202,18 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
     return _Runs(F, status, loops, reason)
 
 
+def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> float:
+    """Stop tolerance on |V|, N m: ``tolerance`` x the moment the run starts with.
+
+    That is |M_ext|, or the imbalance of the ground-level cuff forces when it
+    is larger -- with the arm hanging M_ext is zero, and a tolerance relative
+    to it alone could never be met once the cuff supplement is switched on.
+    """
+    ext = float(np.linalg.norm(problem.external_moment))
+    start = float(np.linalg.norm(problem.external_moment + np.minimum(F0, problem.fmax_N) @ problem.moment_arms))
+    return p.tolerance * max(ext, start, 1e-9)
+
+
 def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
     """All threshold runs with the compiled kernel (same steps as :func:`_runs_numpy`)."""
     from ._asfe_kernel import REASONS, run_one
@@ -210,8 +222,7 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     fmax = np.ascontiguousarray(problem.fmax_N, dtype=float)
     able = problem.enabled & (fmax > 0)
     R = problem.pcsa_m2 / problem.pcsa_m2.max()
-    ext = float(np.linalg.norm(problem.external_moment))
-    tol = p.tolerance * max(ext, 1e-12)
+    tol = _tolerance(problem, F0, p)
     forces, status, loops, reason = [], [], [], []
     for th in thresholds:
         F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment, float),
@@ -220,7 +231,7 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
         forces.append(F)
         status.append("converged" if code == 0 else "infeasible" if code <= 4 else "not_converged")
         loops.append(n)
-        reason.append(f"|V| <= tolerance {tol:.3g} N m ({p.tolerance:g} of |M_ext|)" if code == 0 else REASONS[code])
+        reason.append(f"|V| <= tolerance {tol:.3g} N m" if code == 0 else REASONS[code])
     return _Runs(np.array(forces), status, np.array(loops, np.int64), reason)
 
 

@@ -82,7 +82,10 @@ def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=N
         if sol.status not in ("optimal",) or (problem.glenoid is not None and
                                                stability.evaluate(problem.glenoid, sol.joint_reaction_J).stable):
             break
-        sol = _solve_qp(problem, method, stability.at(max(sol.compression_N, stability.compressions_N[0])))
+        # Limits at a compression 0.5 % above the last one: they fall with
+        # compression, so the next solution (which presses a little harder
+        # once constrained) still meets the limits at its own compression.
+        sol = _solve_qp(problem, method, stability.at(max(1.005 * sol.compression_N, stability.compressions_N[0])))
     return make_solution(problem, method, sol.status, sol.forces_N, stability, time.perf_counter() - t0,
                          **dict(sol.details))
 
@@ -170,8 +173,11 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
         status, F = "infeasible", np.zeros(K)
     elif status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(x)):
         F = np.clip(x * scale, 0.0, fmax)
-        ext = max(float(np.linalg.norm(problem.external_moment)), 1e-9)
-        status = "optimal" if np.linalg.norm(problem.residual(F)) <= 1e-3 * ext else "not_converged"
+        # Relative to the larger of the external and the muscles' own moments:
+        # with the arm hanging M_ext is 0 and the cone alone calls for forces.
+        ref = max(float(np.linalg.norm(problem.external_moment)),
+                  float(np.linalg.norm(F @ np.abs(problem.moment_arms))))
+        status = "optimal" if np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6) else "not_converged"
     else:
         status = "not_converged"
         F = np.clip(np.nan_to_num(x) * scale, 0.0, fmax)

@@ -68,8 +68,13 @@ class RatioCriterion:
     Parameters
     ----------
     limits : (k,) float, k >= 8, ratios at equally spaced directions starting
-        superior and turning towards anterior (see module docstring);
-        linearly interpolated in angle.
+        superior and turning towards anterior (see module docstring).
+        Between two of them the limit is the straight chord joining their
+        points in the (superior, anterior) shear-ratio plane, not a linear
+        interpolation in angle: the measured limits of the contact model fall
+        fast away from superior and inferior, and the angle-linear curve
+        overestimated them by up to 8 % in between (it bulges outside the
+        chord wherever neighbouring limits differ).
     """
 
     limits: tuple[float, ...] = DEFAULT_LIMITS
@@ -86,24 +91,33 @@ class RatioCriterion:
         return np.arange(len(self.limits)) * 2 * np.pi / len(self.limits)
 
     def limit(self, direction_rad: float) -> float:
-        ang = np.r_[self.angles, 2 * np.pi]
-        lim = np.r_[self.limits, self.limits[0]]
-        return float(np.interp(direction_rad % (2 * np.pi), ang, lim))
+        """The limit in a shear direction: the ray's distance to the chord of the two neighbouring limits."""
+        k = len(self.limits)
+        step = 2 * np.pi / k
+        t = float(direction_rad) % (2 * np.pi)
+        i = min(int(t // step), k - 1)
+        l0, l1 = self.limits[i], self.limits[(i + 1) % k]
+        u = t - i * step
+        # Polar form of the line through (l0, 0) and (l1, step): 1/r = (sin(step - u)/l0 + sin(u)/l1) / sin(step).
+        return float(np.sin(step) / (np.sin(step - u) / l0 + np.sin(u) / l1))
 
     def evaluate(self, glenoid: Glenoid, F_J: np.ndarray) -> StabilityEval:
         c, s, a, ratio, d = _ratio(glenoid, F_J)
         lim = self.limit(d)
-        return StabilityEval(c, s, a, ratio, d, lim, bool(c > 0 and ratio <= lim * (1 + 1e-9)))
+        # 1e-6 relative: the QP solvers meet their cone to about that accuracy.
+        return StabilityEval(c, s, a, ratio, d, lim, bool(c > 0 and ratio <= lim * (1 + 1e-6)))
 
-    def halfspaces(self, samples: int = 16) -> tuple[np.ndarray, np.ndarray]:
-        """Inner polygon of the limit curve: rows (k_s, k_a) and offsets h with
+    def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
+        """The limit polygon's edges: rows (k_s, k_a) and offsets h with
         k_s S_s + k_a S_a <= h C for every edge, C the compression.
 
-        The polygon joins the limit curve at ``samples`` directions, so it lies
-        inside the (interpolated) curve: a QP that satisfies it is stable.
+        The edges are the chords :meth:`limit` interpolates along, so for a
+        convex polygon the constraints are exactly the criterion; at a reflex
+        corner they cut a little more (a QP that satisfies them is stable).
         """
-        th = np.arange(samples) * 2 * np.pi / samples
-        pts = np.array([[self.limit(t) * np.cos(t), self.limit(t) * np.sin(t)] for t in th])
+        th = self.angles
+        lim = np.asarray(self.limits)
+        pts = np.column_stack([lim * np.cos(th), lim * np.sin(th)])
         nxt = np.roll(pts, -1, axis=0)
         edge = nxt - pts
         normal = np.column_stack([edge[:, 1], -edge[:, 0]])  # outward for counter-clockwise points

@@ -1,4 +1,10 @@
-"""Figures of the elevation study (thesis Figs. 38-40): joint reaction, head translations, cuff supplement."""
+"""Figures of the elevation study (thesis Figs. 36-40), each with the reference data the collection has.
+
+Reference statements are read from the packaged copies of the reference
+tables (``shoulder_drake/data/reference``) by row id and printed with their
+citation on the figure; where the collection has no data for a figure,
+the figure says so.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +12,59 @@ from pathlib import Path
 
 import numpy as np
 
+from ..resources import reference_rows, short_citation
 from .elevation import ElevationStudy
+
+#: Segment groups of the thesis's muscle panels.
+GROUPS = {
+    "supraspinatus": ("SSP1", "SSP2"), "subscapularis": ("SSC1", "SSC2", "SSC3"),
+    "infraspinatus": ("ISP1", "ISP2", "ISP3"), "teres minor": ("TMIN1", "TMIN2"),
+    "anterior deltoid": ("DEL1",), "middle deltoid": ("DEL2", "DEL3", "DEL4"),
+    "posterior deltoid": ("DEL5", "DEL6"),
+    "adductors (TMAJ, LAT, PEC)": ("TMAJ", "LAT1", "LAT2", "LAT3", "PEC1", "PEC2", "PEC3"),
+    "biceps, coracobrachialis, triceps": ("BICL", "BICS", "COR", "TRI"),
+}
+
+#: T4 rows on each group's elevation moment arm: (row id, sign the row states: +1 abducts, -1 adducts, 0 ranking).
+MOMENT_ARM_REFS = {
+    "supraspinatus": [("T4-016", 0)], "subscapularis": [("T4-003", +1), ("T4-010", 0)],
+    "infraspinatus": [("T4-004", +1)], "anterior deltoid": [("T4-001", +1)],
+    "middle deltoid": [("T4-002", +1), ("T4-013", 0)], "posterior deltoid": [("T4-005", -1)],
+    "adductors (TMAJ, LAT, PEC)": [("T4-008", -1)],
+}
+
+#: T6 rows on each group's activity in scapular-plane elevation, and whether
+#: the row reports the muscle active from the start of the motion.
+EMG_REFS = {
+    "supraspinatus": [("T6-001", True), ("T6-004", True)], "middle deltoid": [("T6-003", True), ("T6-004", True)],
+    "subscapularis": [("T6-009", True), ("T6-008", True)], "infraspinatus": [("T6-008", True)],
+    "anterior deltoid": [("T6-009", True)], "posterior deltoid": [("T6-009", True)],
+}
+
+#: A group counts as "on" when its force exceeds this fraction of its summed Fmax.
+ON_FRACTION = 0.02
+
+BERGMANN = ("in vivo (instrumented implants): up to 238 % BW in straight-arm flexion/abduction,\n"
+            "still rising above 90 deg (Bergmann et al. 2011; reference collection)")
+
+
+def _ref_text(table: str, ids, width: int = 62) -> str:
+    import textwrap
+
+    rows = reference_rows(table)
+    def value(r: dict) -> str:
+        u = r.get("units", "")
+        return r["value"] if u in ("", "qualitative", "sign") else f"{r['value']} {u}"
+
+    return "\n".join(textwrap.fill(f"{rows[i]['item']}: {value(rows[i])} ({short_citation(rows[i])}, {i})", width)
+                     for i in ids)
+
+
+def _note(ax, x: float, y: float, text: str, va: str) -> None:
+    """Reference text inside a panel, kept out of the layout so long citations do not squash the axes."""
+    t = ax.text(x, y, text, transform=ax.transAxes, fontsize=5.5, va=va, clip_on=True,
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.75))
+    t.set_in_layout(False)
 
 
 def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
@@ -16,22 +74,100 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     methods = list(dict.fromkeys(r.method for r in study.rows))
+    what_if = _what_if_label(study.parameters)
     paths = []
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        paths.append(out / name)
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+
+    # Fig. 36: elevation moment arms by group, with the published signs.
+    if study.moment_arms_m is not None:
+        elev = np.array(study.parameters.get("elevations_deg", []))
+        fig, axes = plt.subplots(3, 3, figsize=(14, 10), sharex=True)
+        for ax, (title, segs) in zip(axes.ravel(), GROUPS.items()):
+            for s_ in segs:
+                ax.plot(elev, study.moment_arms_m[:, study.ids.index(s_), 0] * 1e3, "-o", ms=3, lw=1, label=s_)
+            ax.axhline(0, color="0.6", lw=0.6)
+            refs = MOMENT_ARM_REFS.get(title, [])
+            for rid, sign in refs:
+                if sign:
+                    lo, hi = ax.get_ylim()
+                    ax.axhspan(0, hi if sign > 0 else lo, color="0.85", zorder=0)
+                    ax.set_ylim(lo, hi)
+            _note(ax, 0.02, 0.02, _ref_text("T4_moment_arms", [r for r, _ in refs]) if refs else
+                  "no elevation moment-arm data in the reference collection", "bottom")
+            ax.set_title(title, fontsize=9)
+            ax.set_ylabel("moment arm (mm, + abducts)", fontsize=8)
+            ax.legend(fontsize=6, loc="upper right")
+        for ax in axes[-1]:
+            ax.set_xlabel("GH elevation (deg)")
+        fig.suptitle("Elevation moment arms through the study (thesis Fig. 36). Grey: the sign the reference "
+                     "reports (T4: Liu et al. 1997, Kuechle et al. 1997, Hik & Ackland 2019)" + what_if, fontsize=9)
+        save(fig, "fig36_moment_arms.png")
+
+    # Fig. 37: forces by group, with predicted on/off against the EMG pattern.
+    fmax = np.asarray(study.fmax_N, float)
+    fig, axes = plt.subplots(3, 3, figsize=(14, 10), sharex=True)
+    for ax, (title, segs) in zip(axes.ravel(), GROUPS.items()):
+        idx = [study.ids.index(s_) for s_ in segs]
+        cap = float(sum(fmax[i] for i in idx))
+        top = 0.0
+        for m in methods:
+            rows = study.method_rows(m)
+            f = np.array([sum(r.forces_N[i] for i in idx) for r in rows])
+            ax.plot([r.elevation_deg for r in rows], f, "-o", ms=3, label=m)
+            top = max(top, float(f.max(initial=0.0)))
+        top = max(top, 1.0)
+        e = np.array([r.elevation_deg for r in study.method_rows(methods[0])])
+        step = float(np.min(np.diff(e))) if len(e) > 1 else 10.0
+        bar = 0.05 * top
+        for j, m in enumerate(methods):  # predicted "on" bars under the curves, one row per method
+            rows = study.method_rows(m)
+            on = [sum(r.forces_N[i] for i in idx) > ON_FRACTION * cap for r in rows]
+            y = -(j + 1.5) * bar
+            for ek, ok in zip(e, on):
+                if ok:
+                    ax.plot([ek - step / 2, ek + step / 2], [y, y], color=f"C{j}", lw=3, solid_capstyle="butt")
+        refs = EMG_REFS.get(title, [])
+        y_ref = -(len(methods) + 2) * bar
+        if any(active for _, active in refs):
+            ax.plot([e[0] - step / 2, e[-1] + step / 2], [y_ref, y_ref], color="0.3", lw=5, solid_capstyle="butt")
+            ax.text(e[0], y_ref - bar, "EMG: active (reference)", fontsize=6, va="top")
+        ax.set_ylim(y_ref - 3 * bar, 1.6 * top)  # head room for the reference text
+        _note(ax, 0.02, 0.98, _ref_text("T6_EMG_activity", [r for r, _ in refs]) if refs else
+              "no EMG data for this group in the reference collection", "top")
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel("force (N)", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("GH elevation (deg)")
+    axes[0, 0].legend(fontsize=7, loc="center left")
+    fig.suptitle(f"Muscle forces through elevation (thesis Fig. 37). Bars: predicted on (> {100 * ON_FRACTION:g} % "
+                 "of the group's Fmax) per method; dark bar: active in the EMG references (T6).\n"
+                 + _coincide_note(methods) + what_if, fontsize=9)
+    save(fig, "fig37_muscle_forces.png")
+
+    # Fig. 38: joint reaction in body weights, with the in vivo reference.
+    fig, ax = plt.subplots(figsize=(8, 5))
     for m in methods:
         rows = study.method_rows(m)
         ax.plot([r.elevation_deg for r in rows], [100 * r.joint_reaction_bw for r in rows], "-o", label=m)
+    ax.axhline(238, color="k", ls="--", lw=1)
+    ax.text(0.01, 238, BERGMANN, fontsize=7, va="bottom", transform=ax.get_yaxis_transform())
+    ax.set_ylim(0, 275)
     ax.set_xlabel("GH elevation (deg)")
     ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
-    ax.set_title("Glenohumeral joint reaction (thesis Fig. 38); in vivo up to 238 % BW in\n"
-                 "straight-arm flexion/abduction (Bergmann et al. 2011, reference collection)", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "fig38_joint_reaction.png")
-    fig.savefig(paths[-1], dpi=110)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    ax.set_title("Glenohumeral joint reaction (thesis Fig. 38)" + what_if, fontsize=9)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0, 0.9))
+    save(fig, "fig38_joint_reaction.png")
+
+    # Fig. 39: head translations.
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for m in methods:
         rows = study.method_rows(m)
         e = np.array([r.elevation_deg for r in rows])
@@ -41,63 +177,53 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
             line, = ax.plot(e[ok], v[ok], "-o", label=m)
             ax.plot(e[~ok], v[~ok], "x", color=line.get_color(), ms=9)
     for ax, t in zip(axes, ("superior (+) / inferior (-)", "anterior (+) / posterior (-)")):
+        ax.axhspan(-1, 1, color="0.9", zorder=0)
+        ax.axhline(0, color="0.6", lw=0.6)
         ax.set_xlabel("GH elevation (deg)")
-        ax.set_ylabel("head translation (mm)")
-        ax.set_title(f"{t} (thesis Fig. 39); x = no seat (dislocated)", fontsize=9)
-        ax.axhline(0, color="0.7", lw=0.6)
+        ax.set_ylabel("head-centre translation from the unloaded seat (mm)")
+        ax.set_title(f"{t}; x = no seat (dislocated)", fontsize=9)
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "fig39_translations.png")
-    fig.savefig(paths[-1], dpi=110)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m in methods:
-        rows = study.method_rows(m)
-        ax.plot([r.elevation_deg for r in rows], [100 * r.rc_supplement_fraction for r in rows], "-o", label=m)
+    fig.suptitle("Humeral head translations (thesis Fig. 39). No translation data in the reference collection; "
+                 "grey band: +-1 mm, the range the thesis reports" + what_if, fontsize=9)
+    save(fig, "fig39_translations.png")
+
+    # Fig. 40: supplementary cuff activity (ASFE only).
+    fig, ax = plt.subplots(figsize=(8, 5))
+    if "asfe" in methods:
+        rows = study.method_rows("asfe")
+        ax.plot([r.elevation_deg for r in rows], [100 * r.rc_supplement_fraction for r in rows], "-o", label="asfe")
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "ASFE was not among the methods", transform=ax.transAxes, ha="center")
+    ax.axvspan(30, 50, color="0.9", zorder=0)
+    ax.text(40, 0.98, "thesis: supplement\nneeded 30-50 deg", ha="center", va="top", fontsize=7,
+            transform=ax.get_xaxis_transform())
     ax.set_xlabel("GH elevation (deg)")
     ax.set_ylabel("rotator-cuff ground level (% Fmax)")
-    ax.set_title("Supplementary rotator-cuff activity (thesis Fig. 40; ASFE only)", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "fig40_rc_supplement.png")
-    fig.savefig(paths[-1], dpi=110)
-    # Fig. 36: elevation moment arms at the study's poses.
-    if study.moment_arms_m is not None:
-        elev = np.array(study.parameters.get("elevations_deg", []))
-        fig, ax = plt.subplots(figsize=(9, 5))
-        for k, mid in enumerate(study.ids):
-            ax.plot(elev, study.moment_arms_m[:, k, 0] * 1e3, label=mid, lw=1)
-        ax.axhline(0, color="0.7", lw=0.6)
-        ax.set_xlabel("GH elevation (deg)")
-        ax.set_ylabel("elevation moment arm (mm, + abducts)")
-        ax.set_title("Moment arms along the study (thesis Fig. 36)", fontsize=9)
-        ax.legend(fontsize=6, ncol=4)
-        fig.tight_layout()
-        paths.append(out / "fig36_moment_arms.png")
-        fig.savefig(paths[-1], dpi=110)
-    # Fig. 37: forces of the muscles with EMG data, with the reported activity pattern.
-    groups = {"supraspinatus": ("SSP1", "SSP2"), "middle deltoid": ("DEL2", "DEL3", "DEL4"),
-              "infraspinatus": ("ISP1", "ISP2", "ISP3"), "subscapularis": ("SSC1", "SSC2", "SSC3"),
-              "anterior deltoid": ("DEL1",), "posterior deltoid": ("DEL5", "DEL6")}
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
-    for ax, (title, segs) in zip(axes.ravel(), groups.items()):
-        for m in methods:
-            rows = study.method_rows(m)
-            f = [sum(r.forces_N[study.ids.index(s_)] for s_ in segs) for r in rows]
-            ax.plot([r.elevation_deg for r in rows], f, "-o", ms=3, label=m)
-        ax.set_title(title, fontsize=9)
-        ax.set_ylabel("force (N)")
-    for ax in axes[-1]:
-        ax.set_xlabel("GH elevation (deg)")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Muscle forces through elevation (thesis Fig. 37). EMG (reference T6): supraspinatus and middle "
-                 "deltoid active from the start and highest (Wickham et al. 2010);\nsuperior subscapularis active "
-                 "in scapular-plane elevation (PET, J Anat 2010); infraspinatus/subscapularis activity rises with "
-                 "load (Reed et al.)", fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "fig37_muscle_forces.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close("all")
+    ax.set_title("Supplementary rotator-cuff activity for stability (thesis Fig. 40; ASFE only: the QPs enforce "
+                 "the limit directly).\nNo such data in the reference collection" + what_if, fontsize=9)
+    save(fig, "fig40_rc_supplement.png")
     return paths
 
 
-__all__ = ["write_figures"]
+def _coincide_note(methods) -> str:
+    if "sum-stress2" in methods and "sum-activation2" in methods:
+        return "sum-stress2 and sum-activation2 coincide: Fmax is proportional to PCSA, so F/PCSA and F/Fmax differ by a constant."
+    return ""
+
+
+def _what_if_label(p: dict) -> str:
+    bits = []
+    if p.get("disable"):
+        bits.append("disabled " + ",".join(p["disable"]))
+    art = p.get("articular", {})
+    if art and not art.get("labrum", True):
+        bits.append("no labrum")
+    if art and abs(art.get("version_rad", 0.0)) > 1e-12:
+        bits.append(f"glenoid version {np.degrees(art['version_rad']):+.0f} deg")
+    if p.get("hand_load_N"):
+        bits.append(f"hand load {p['hand_load_N']:g} N")
+    return ("\nWhat-if: " + "; ".join(bits)) if bits else ""
+
+
+__all__ = ["write_figures", "GROUPS"]

@@ -9,15 +9,14 @@ the thesis: DEL1 anterior deltoid, DEL2-4 middle, DEL5-6 posterior.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
-from importlib import resources
 from typing import Sequence
 
 import numpy as np
 
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
+from ..resources import reference_rows as _rows
 from .paths import MusclePaths, wrap_many
 
 
@@ -36,9 +35,7 @@ class ReferenceCheck:
 
 def reference_rows() -> dict[str, dict[str, str]]:
     """T4 rows by id, from the packaged copy."""
-    path = resources.files("shoulder_drake") / "data" / "reference" / "T4_moment_arms.csv"
-    with path.open() as fh:
-        return {r["id"]: r for r in csv.DictReader(fh)}
+    return _rows("T4_moment_arms")
 
 
 def _ma(sweep: Sequence[MusclePaths], mid: str, axis: int) -> np.ndarray:

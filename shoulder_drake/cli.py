@@ -33,6 +33,20 @@ def _numbers(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, given {text!r}") from None
 
 
+def _add_what_if_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("what-ifs")
+    g.add_argument("--disable", default="", metavar="IDS", help="segments that cannot act, e.g. SSP1,SSP2 (a tear)")
+    g.add_argument("--no-labrum", action="store_true", help="remove the labrum")
+    g.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
+    g.add_argument("--hand-load-N", type=float, default=0.0, metavar="N", help="weight in the hand, N")
+
+
+def _articular(args: argparse.Namespace):
+    from .contact.articular import ArticularParameters
+
+    return ArticularParameters(labrum=not args.no_labrum, version_rad=float(np.radians(args.glenoid_version_deg)))
+
+
 def _add_anatomy_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("anatomy (default: the packaged thesis model)")
     g.add_argument("--humerus-mesh", metavar="PATH", help="humerus mesh in metres, OpenSim axes")
@@ -374,7 +388,6 @@ def cmd_stability_ratios(args: argparse.Namespace) -> int:
 def cmd_elevation(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .contact.articular import ArticularParameters
     from .studies import elevation
     from .studies.figures import write_figures
 
@@ -383,7 +396,7 @@ def cmd_elevation(args: argparse.Namespace) -> int:
     if not (np.isfinite([lo, hi, step]).all() and step > 0 and hi >= lo):
         raise InputError(f"--elevations-deg needs FROM <= TO and STEP > 0, given {lo:g} {hi:g} {step:g}.")
     elev = np.radians(np.arange(lo, hi + 1e-9, step))
-    params = ArticularParameters(labrum=not args.no_labrum, version_rad=float(np.radians(args.glenoid_version_deg)))
+    params = _articular(args)
     methods = _split(args.methods)
     disable = _split(args.disable)
     st = elevation(a, elev, methods, hand_load_N=args.hand_load_N, disable=disable, articular=params,
@@ -416,13 +429,12 @@ def _split(text: str) -> list[str]:
 def cmd_view(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .contact.articular import ArticularParameters
     from .studies.scene import screenshot, show, solve_pose
 
     a = _anatomy(args)
     if not (np.isfinite(args.elevation_deg) and 0.0 <= args.elevation_deg <= 120.0):
         raise InputError(f"--elevation-deg must be within 0..120 deg, given {args.elevation_deg!r}.")
-    params = ArticularParameters(labrum=not args.no_labrum, version_rad=float(np.radians(args.glenoid_version_deg)))
+    params = _articular(args)
     scene = solve_pose(a, float(np.radians(args.elevation_deg)), args.method, hand_load_N=args.hand_load_N,
                        disable=_split(args.disable), articular=params)
     mc = show(scene, port=args.port)
@@ -533,10 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", default=",".join(METHODS), metavar="M1,M2",
                    help=f"force methods, of {list(METHODS)} (default all)")
     p.add_argument("--elevations-deg", nargs=3, type=float, default=(0.0, 80.0, 10.0), metavar=("FROM", "TO", "STEP"))
-    p.add_argument("--disable", default="", metavar="IDS", help="segments that cannot act, e.g. SSP1,SSP2")
-    p.add_argument("--no-labrum", action="store_true")
-    p.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
-    p.add_argument("--hand-load-N", type=float, default=0.0, metavar="N")
+    _add_what_if_args(p)
     p.add_argument("--body-mass-kg", type=float, default=75.0, metavar="KG")
     p.add_argument("--stability", choices=["ratio", "none"], default="ratio",
                    help="ratio: enforce the contact model's stability ratios; none: judge only")
@@ -555,10 +564,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=METHODS, default="asfe",
                    help="force method (with the contact model's stability limits, as in the study)")
     p.add_argument("--elevation-deg", metavar="DEG", type=float, default=45.0, help="GH elevation, scapular plane")
-    p.add_argument("--hand-load-N", type=float, default=0.0, metavar="N")
-    p.add_argument("--disable", default="", metavar="IDS", help="segments that cannot act, e.g. SSP1,SSP2")
-    p.add_argument("--no-labrum", action="store_true")
-    p.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
+    _add_what_if_args(p)
     p.add_argument("--port", type=int, default=None, metavar="P", help="server port (default: first free from 7000)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="serve for S seconds (default: until Ctrl-C)")
     p.add_argument("--screenshot", metavar="PNG", help="save a headless-Chromium screenshot of the page")

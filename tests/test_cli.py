@@ -130,3 +130,8 @@ def test_elevation_bad_range(capsys, tmp_path):
     assert "--elevations-deg" in capsys.readouterr().err
     assert main(["elevation", "--out", str(tmp_path), "--methods", "asfe,nope"]) == 2
     assert "method" in capsys.readouterr().err
+
+
+def test_view_bad_elevation(capsys):
+    assert main(["view", "--elevation-deg", "200"]) == 2
+    assert "--elevation-deg" in capsys.readouterr().err

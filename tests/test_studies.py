@@ -71,8 +71,9 @@ def test_written_table_has_the_issue_columns_and_provenance(anatomy, study, tmp_
     for c in REQUIRED_COLUMNS + tuple(f"force_{i}_N" for i in anatomy.muscle_ids):
         assert c in rows[0], c
     assert float(rows[1]["joint_reaction_N"]) == pytest.approx(study.rows[1].joint_reaction_N, rel=1e-5)
-    data = json.loads(json_path.read_text())
+    data = json.loads(json_path.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert data["ids"] == list(anatomy.muscle_ids) and len(data["rows"]) == 6
+    assert data["rows"][1]["joint_reaction_N"] == pytest.approx(study.rows[1].joint_reaction_N)
 
 
 def test_same_numbers_run_to_run(anatomy, study):

@@ -109,11 +109,28 @@ class ElevationStudy:
                 d = asdict(r)
                 w.writerow([_fmt(d[k]) for k in header] + [f"{v:.4f}" for v in r.forces_N])
         json_path = out / "elevation.json"
-        json_path.write_text(json.dumps({
+        # Strict JSON: a non-finite number (e.g. the ratio of a reaction with
+        # no compression) is written as null.
+        json_path.write_text(json.dumps(_finite({
             "parameters": self.parameters, "stability_limits": self.stability_limits, "timings_s": self.timings_s,
-            "ids": self.ids, "fmax_N": self.fmax_N, "rows": [asdict(r) for r in self.rows]}, indent=1,
-            default=float))
+            "ids": self.ids, "fmax_N": self.fmax_N, "rows": [asdict(r) for r in self.rows]}), indent=1,
+            allow_nan=False))
         return [csv_path, json_path]
+
+
+def _finite(x):
+    """``x`` with every non-finite float replaced by None (recursively), numpy scalars as Python numbers."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
 
 
 def _fmt(v) -> str:
@@ -285,7 +302,7 @@ def elevation(anatomy: Anatomy, elevations_rad: Sequence[float], method: str | S
     t_eq = time.perf_counter()
     for m in methods:
         warm: tuple = (None, None)
-        for k, (pose, prob) in enumerate(zip(poses, problems)):
+        for k, pose in enumerate(poses):
             sol, t_f = sols[m, k]
             if stability == "none":  # judge by the contact model's limits anyway
                 ev = crit.evaluate(g, sol.joint_reaction_J)

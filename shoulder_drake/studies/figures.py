@@ -95,7 +95,7 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
                 ax.plot(elev, study.moment_arms_m[:, study.ids.index(s_), 0] * 1e3, "-o", ms=3, lw=1, label=s_)
             ax.axhline(0, color="0.6", lw=0.6)
             refs = MOMENT_ARM_REFS.get(title, [])
-            for rid, sign in refs:
+            for _, sign in refs:
                 if sign:
                     lo, hi = ax.get_ylim()
                     ax.axhspan(0, hi if sign > 0 else lo, color="0.85", zorder=0)
@@ -163,7 +163,7 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     ax.set_xlabel("GH elevation (deg)")
     ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
     ax.set_title("Glenohumeral joint reaction (thesis Fig. 38)" + what_if, fontsize=9)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0, 0.9))
+    ax.legend(fontsize=8, loc="lower right")
     save(fig, "fig38_joint_reaction.png")
 
     # Fig. 39: head translations.

@@ -58,7 +58,22 @@ class PoseScene:
 def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", *, hand_load_N: float = 0.0,
                disable: Sequence[str] = (), articular=None, stability_margin: float = DEFAULT_STABILITY_MARGIN,
                processes: int = 2) -> PoseScene:
-    """Run the study's pipeline at one scapular-plane elevation (rad) and keep what the view needs."""
+    """Run the study's pipeline at one scapular-plane elevation and keep what the view needs.
+
+    Parameters
+    ----------
+    anatomy : Anatomy
+    elevation_rad : GH elevation in the scapular plane, rad (0..120 deg)
+    method : force method (:data:`shoulder_drake.forces.METHODS`)
+    hand_load_N, disable, articular, stability_margin, processes :
+        as :func:`~shoulder_drake.studies.elevation`
+
+    Returns
+    -------
+    PoseScene
+        With the humerus at its equilibrium translation and the contact
+        surfaces there (none when the head does not touch).
+    """
     from ..contact.articular import ArticularParameters
     from ..contact.plant import build_plant
 

@@ -33,6 +33,10 @@ MOMENT_ARM_REFS = {
     "adductors (TMAJ, LAT, PEC)": [("T4-008", -1)],
 }
 
+#: T4 rows giving a moment-arm value (mm) for a group: drawn as a dotted line.
+MOMENT_ARM_VALUES = {"anterior deltoid": ("T4-024",), "posterior deltoid": ("T4-025",),
+                     "biceps, coracobrachialis, triceps": ("T4-026",)}
+
 #: T6 rows on each group's activity in scapular-plane elevation, and whether
 #: the row reports the muscle active from the start of the motion.
 EMG_REFS = {
@@ -100,7 +104,13 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
                     lo, hi = ax.get_ylim()
                     ax.axhspan(0, hi if sign > 0 else lo, color="0.85", zorder=0)
                     ax.set_ylim(lo, hi)
-            _note(ax, 0.02, 0.02, _ref_text("T4_moment_arms", [r for r, _ in refs]) if refs else
+            values = MOMENT_ARM_VALUES.get(title, ())
+            t4 = reference_rows("T4_moment_arms")
+            for rid in values:
+                ax.axhline(float(t4[rid]["value"]), color="k", ls=":", lw=1)
+            ids = [r for r, _ in refs] + list(values)
+            _note(ax, 0.02, 0.02, _ref_text("T4_moment_arms", ids) + ("\n(dotted: the value; single constant, "
+                  "indicative only)" if values else "") if ids else
                   "no elevation moment-arm data in the reference collection", "bottom")
             ax.set_title(title, fontsize=9)
             ax.set_ylabel("moment arm (mm, + abducts)", fontsize=8)
@@ -108,7 +118,8 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
         for ax in axes[-1]:
             ax.set_xlabel("GH elevation (deg)")
         fig.suptitle("Elevation moment arms through the study (thesis Fig. 36). Grey: the sign the reference "
-                     "reports (T4: Liu et al. 1997, Kuechle et al. 1997, Hik & Ackland 2019)" + what_if, fontsize=9)
+                     "reports (T4: Liu et al. 1997, Kuechle et al. 1997, Hik & Ackland 2019); dotted: Holzbaur et al. "
+                     "2005 constants" + what_if, fontsize=9)
         save(fig, "fig36_moment_arms.png")
 
     # Fig. 37: forces by group, with predicted on/off against the EMG pattern.

@@ -9,8 +9,9 @@ direction by delta in 0.5 mm steps (the curve is flat at its peak: 0.1 mm
 steps change the ratio by < 0.001); at each step the normal and the
 perpendicular in-plane positions are solved so the contact force presses
 back with C and has no sideways component; the contact force's component
-against the direction is the resisting shear.  Its peak over delta (the
-curve falls after it) is the ratio.
+against the direction is the resisting shear.  Its peak over delta is the
+ratio; the sweep stops once the curve has fallen 0.02 below its peak at
+least 0.5 mm past it (stopping later changed none of 48 ratios checked).
 
 Force-controlled (``method="force"``): bisection on the shear S with full
 3-DOF static equilibria under -C n + S d; the largest S that still has an
@@ -136,7 +137,7 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
         ratio = -(F @ d) / C
         if converged and ratio > best:
             best, best_delta = ratio, delta
-        elif best > 0 and delta > best_delta + 1e-3 and ratio < best - 0.05:
+        elif best > 0 and delta > best_delta + 5e-4 and ratio < best - 0.02:
             # Past a peak: the head is riding over the rim.  (Not before one:
             # a turned socket can push the head forwards at first, ratio < 0.)
             break
@@ -210,7 +211,7 @@ def stability_ratios(cp: ContactPlant, compression_N: float = 50.0, angles_deg=A
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
-TABLE_VERSION = 3
+TABLE_VERSION = 4
 
 
 def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, method: str = "displacement",

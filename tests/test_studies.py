@@ -143,3 +143,19 @@ def test_bad_input_is_refused(anatomy, kwargs, match):
     e = args.pop("elevations_rad")
     with pytest.raises(InputError, match=match):
         elevation(anatomy, e, progress=False, **args)
+
+
+def test_figure_references_exist_with_citations():
+    from shoulder_drake.resources import reference_rows, short_citation
+    from shoulder_drake.studies.figures import EMG_REFS, GROUPS, MOMENT_ARM_REFS, MOMENT_ARM_VALUES, _ref_text
+
+    t4, t6 = reference_rows("T4_moment_arms"), reference_rows("T6_EMG_activity")
+    for table, refs in ((t4, MOMENT_ARM_REFS), (t6, EMG_REFS)):
+        for group, rows in refs.items():
+            assert group in GROUPS
+            for rid, _ in rows:
+                assert rid in table and any(ch.isdigit() for ch in short_citation(table[rid]))
+    for group, ids in MOMENT_ARM_VALUES.items():
+        assert group in GROUPS and all(float(t4[i]["value"]) for i in ids)
+    text = " ".join(_ref_text("T4_moment_arms", ["T4-001"]).split())  # unwrapped
+    assert "(Liu et al. 1997, T4-001)" in text

@@ -92,6 +92,9 @@ def test_supraspinatus_tear_shifts_load_to_the_deltoid(anatomy):
     deltoid = [ids.index(f"DEL{k}") for k in range(1, 7)]
     assert sum(torn.forces_N[i] for i in deltoid) > sum(intact.forces_N[i] for i in deltoid)
     assert torn.stable and torn.equilibrium_status == "converged"
+    # The comma-separated form ForceProblem accepts means the same here.
+    same = elevation(anatomy, e, "sum-stress2", disable="SSP1,SSP2", progress=False).rows[0]
+    assert same.forces_N == torn.forces_N
 
 
 def test_labrum_removal_lowers_the_limits(anatomy):
@@ -157,5 +160,5 @@ def test_figure_references_exist_with_citations():
                 assert rid in table and any(ch.isdigit() for ch in short_citation(table[rid]))
     for group, ids in MOMENT_ARM_VALUES.items():
         assert group in GROUPS and all(float(t4[i]["value"]) for i in ids)
-    text = " ".join(_ref_text("T4_moment_arms", ["T4-001"]).split())  # unwrapped
+    text = " ".join(_ref_text(t4, ["T4-001"]).split())  # unwrapped
     assert "(Liu et al. 1997, T4-001)" in text

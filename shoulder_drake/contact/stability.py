@@ -207,7 +207,10 @@ def stability_ratios(cp: ContactPlant, compression_N: float = 50.0, angles_deg=A
     ``frame`` = (n, s, a): compression axis and shear directions (default the
     articular model's own; see :func:`displacement_ratio`).
     """
-    return stability_table(cp, (compression_N,), angles_deg, method, processes, frame, cache=False)[0]
+    from .._checks import positive
+
+    return stability_table(cp, (positive("compression_N", compression_N),), angles_deg, method, processes, frame,
+                           cache=False)[0]
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
@@ -236,13 +239,10 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
     import hashlib
     import json
 
-    from ..errors import InputError
+    from .._checks import positive
 
     _check_method(method)
-    Cs = [float(c) for c in np.atleast_1d(np.asarray(compressions_N, float))]
-    for c in Cs:
-        if not (np.isfinite(c) and c > 0):
-            raise InputError(f"compressions_N must be finite and positive, given {c!r}.")
+    Cs = [positive("compressions_N", c) for c in np.atleast_1d(np.asarray(compressions_N, float))]
     angles = np.radians(np.asarray(angles_deg, float))
     fr = None if frame is None else tuple(tuple(float(x) for x in np.asarray(v, float)) for v in frame)
 

@@ -92,6 +92,7 @@ class ElevationStudy:
     solutions: tuple = ()
     equilibria: tuple = ()
     fmax_N: tuple[float, ...] = ()  # (K,) of the anatomy, N (before any disabling)
+    contact_plant: object = None  # the ContactPlant the equilibria were solved on (not written)
 
     def method_rows(self, method: str) -> list[StudyRow]:
         return [r for r in self.rows if r.method == method]
@@ -229,9 +230,10 @@ def elevation(anatomy: Anatomy, elevations_rad: Sequence[float], method: str | S
         load_label = getattr(load, "__name__", repr(load))
     else:
         raise InputError(f"load must be None, a Load or a callable Pose -> Load, given {type(load).__name__}.")
-    unknown = [d for d in disable if d not in anatomy.muscle_ids]
-    if unknown:
-        raise InputError(f"disable names unknown segments {unknown}; known: {list(anatomy.muscle_ids)}.")
+    try:  # ids or a comma-separated string, as ForceProblem takes them; checked before any work
+        disable = tuple(m.id for m in anatomy.select(disable)) if disable else ()
+    except InputError as exc:
+        raise InputError(f"disable: {exc}") from None
     params = articular or ArticularParameters()
     poses = [Pose(0.0, float(e), 0.0) for e in elev]
     procs = max(1, int(processes))
@@ -344,7 +346,7 @@ def elevation(anatomy: Anatomy, elevations_rad: Sequence[float], method: str | S
     return ElevationStudy(anatomy.muscle_ids, tuple(rows), parameters,
                           tuple(tuple(float(x) for x in row.limits) for row in table),
                           np.array([p.moment_arms_m for p in sweep]), timings, tuple(sweep), tuple(solutions),
-                          tuple(equilibria), tuple(float(f) for f in anatomy.fmax_N))
+                          tuple(equilibria), tuple(float(f) for f in anatomy.fmax_N), cp)
 
 
 def _deg(rad: float) -> float:

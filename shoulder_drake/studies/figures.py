@@ -52,10 +52,10 @@ BERGMANN = ("in vivo (instrumented implants): up to 238 % BW in straight-arm fle
             "still rising above 90 deg (Bergmann et al. 2011; reference collection)")
 
 
-def _ref_text(table: str, ids, width: int = 62) -> str:
+def _ref_text(rows: dict, ids, width: int = 62) -> str:
+    """The rows ``ids`` of a reference table (from :func:`reference_rows`) as wrapped lines with citations."""
     import textwrap
 
-    rows = reference_rows(table)
     def value(r: dict) -> str:
         u = r.get("units", "")
         return r["value"] if u in ("", "qualitative", "sign") else f"{r['value']} {u}"
@@ -82,6 +82,7 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     methods = list(dict.fromkeys(r.method for r in study.rows))
     what_if = _what_if_label(study.parameters)
+    t4, t6 = reference_rows("T4_moment_arms"), reference_rows("T6_EMG_activity")
     paths = []
 
     def save(fig, name: str) -> None:
@@ -105,11 +106,10 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
                     ax.axhspan(0, hi if sign > 0 else lo, color="0.85", zorder=0)
                     ax.set_ylim(lo, hi)
             values = MOMENT_ARM_VALUES.get(title, ())
-            t4 = reference_rows("T4_moment_arms")
             for rid in values:
                 ax.axhline(float(t4[rid]["value"]), color="k", ls=":", lw=1)
             ids = [r for r, _ in refs] + list(values)
-            _note(ax, 0.02, 0.02, _ref_text("T4_moment_arms", ids) + ("\n(dotted: the value; single constant, "
+            _note(ax, 0.02, 0.02, _ref_text(t4, ids) + ("\n(dotted: the value; single constant, "
                   "indicative only)" if values else "") if ids else
                   "no elevation moment-arm data in the reference collection", "bottom")
             ax.set_title(title, fontsize=9)
@@ -151,7 +151,7 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
             ax.plot([e[0] - step / 2, e[-1] + step / 2], [y_ref, y_ref], color="0.3", lw=5, solid_capstyle="butt")
             ax.text(e[0], y_ref - bar, "EMG: active (reference)", fontsize=6, va="top")
         ax.set_ylim(y_ref - 3 * bar, 1.6 * top)  # head room for the reference text
-        _note(ax, 0.02, 0.98, _ref_text("T6_EMG_activity", [r for r, _ in refs]) if refs else
+        _note(ax, 0.02, 0.98, _ref_text(t6, [r for r, _ in refs]) if refs else
               "no EMG data for this group in the reference collection", "top")
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("force (N)", fontsize=8)

@@ -74,15 +74,11 @@ def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", *, 
         With the humerus at its equilibrium translation and the contact
         surfaces there (none when the head does not touch).
     """
-    from ..contact.articular import ArticularParameters
-    from ..contact.plant import build_plant
-
-    params = articular or ArticularParameters()
-    st = elevation(anatomy, [elevation_rad], method, hand_load_N=hand_load_N, disable=disable, articular=params,
+    st = elevation(anatomy, [elevation_rad], method, hand_load_N=hand_load_N, disable=disable, articular=articular,
                    stability_margin=stability_margin, processes=processes, progress=False)
     eq = st.equilibria[0]
     R = st.paths[0].pose.R_JH
-    cp = build_plant(anatomy, params)
+    cp = st.contact_plant  # the study's own plant: no second build
     p = np.asarray(eq.translation_J, float) if eq.status != "no_contact" else np.zeros(3)
     cp.set_pose(R, p)
     return PoseScene(anatomy, st, R, p, tuple(cp.pressure_surfaces()))

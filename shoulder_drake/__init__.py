@@ -6,8 +6,7 @@ Pipeline: ``anatomy`` -> ``wrapping`` -> ``forces`` -> ``contact`` ->
 
 from __future__ import annotations
 
-__version__ = "0.1.0"  # before the imports: the studies stamp it into their outputs
-
+from ._version import __version__
 from .anatomy import (
     Anatomy, BoneMesh, Glenoid, MotionAxes, MuscleSegment, Pose, Registration, load_anatomy,
     read_muscle_table, rhythm_rotation, thorax_to_joint,

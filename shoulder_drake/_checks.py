@@ -7,8 +7,6 @@ names the argument, echoes the value received and says what is allowed.
 from __future__ import annotations
 
 import math
-from typing import Iterable
-
 import numpy as np
 
 from .errors import InputError
@@ -22,16 +20,6 @@ def finite_scalar(name: str, value: object) -> float:
         raise InputError(f"{name} must be a finite number, given {value!r}.") from None
     if not math.isfinite(x):
         raise InputError(f"{name} must be a finite number, given {value!r}.")
-    return x
-
-
-def in_range(name: str, value: object, lo: float, hi: float, unit: str = "") -> float:
-    """Return ``value`` as a float in the closed range [lo, hi]."""
-    x = finite_scalar(name, value)
-    if not lo <= x <= hi:
-        raise InputError(
-            f"{name} must lie in [{lo:g}, {hi:g}]{unit}, given {x:g}{unit}."
-        )
     return x
 
 
@@ -66,12 +54,43 @@ def readonly(a, dtype=float) -> np.ndarray:
     return a
 
 
-def choice(name: str, value: object, allowed: Iterable[str]) -> str:
-    """Return ``value`` if it is one of ``allowed`` (strings)."""
-    allowed = list(allowed)
-    if value not in allowed:
-        raise InputError(f"{name} must be one of {allowed}, given {value!r}.")
-    return str(value)
+def positive_int(name: str, value: object) -> int:
+    """Return ``value`` as an int >= 1 (a bool or a non-integral number is refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)) and not hasattr(value, "__index__"):
+        raise InputError(f"{name} must be a whole number >= 1, given {value!r}.")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a whole number >= 1, given {value!r}.") from None
+    if not math.isfinite(x) or x != int(x) or x < 1:
+        raise InputError(f"{name} must be a whole number >= 1, given {value!r}.")
+    return int(x)
+
+
+def id_list(name: str, value: object) -> tuple[str, ...]:
+    """Segment (or other) ids from an iterable of strings or one comma-separated string.
+
+    Blanks are dropped; duplicates are kept in order of first appearance
+    only once.  Emptiness is the caller's to judge.
+    """
+    if value is None:
+        return ()
+    if isinstance(value, str):
+        items = value.split(",")
+    else:
+        try:
+            items = list(value)  # type: ignore[call-overload]
+        except TypeError:
+            raise InputError(f"{name} must be ids as a comma-separated string or a list of strings, "
+                             f"given {value!r}.") from None
+    out: list[str] = []
+    for it in items:
+        if not isinstance(it, str):
+            raise InputError(f"{name} must hold strings (ids), given {it!r} in {value!r}.")
+        s = it.strip()
+        if s and s not in out:
+            out.append(s)
+    return tuple(out)
 
 
 def _shape_str(shape: tuple[int | None, ...]) -> str:

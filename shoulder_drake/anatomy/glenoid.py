@@ -37,6 +37,12 @@ from ..errors import InputError, ModelError
 from .bones import REGION_ACROMION, REGION_CORACOID, REGION_WRAP, BoneMesh
 from .regions import HalfSpaceRegion
 
+#: The eight shear directions of the cadaver protocol, in the glenoid plane, named in order
+#: of their angle from superior (0) turning towards anterior (pi/2): 45 deg apart.  Every
+#: stage that names a shear direction (stability criteria, stability ratios) uses these.
+DIRECTION_NAMES = ("superior", "antero-superior", "anterior", "antero-inferior", "inferior",
+                   "postero-inferior", "posterior", "postero-superior")
+
 #: Glenoid cartilage thickness at the centre = clearance to the head (Yeh et al. 1998, thesis §5.2), m.
 GLENOID_CARTILAGE_CLEARANCE_M = 1.3e-3
 

@@ -30,7 +30,7 @@ import multiprocessing as mp
 
 import numpy as np
 
-from ..forces.stability import DIRECTION_NAMES
+from ..anatomy.glenoid import DIRECTION_NAMES
 from .equilibrium import solve_equilibrium
 from .plant import ContactPlant
 

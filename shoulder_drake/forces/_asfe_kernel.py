@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import os
 
-from ..wrapping.distance import cache_dir
+from .._cache import numba_cache_dir
 
-os.environ.setdefault("NUMBA_CACHE_DIR", str(cache_dir() / "numba"))
+os.environ.setdefault("NUMBA_CACHE_DIR", str(numba_cache_dir()))
 
 import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402

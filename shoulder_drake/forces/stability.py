@@ -14,12 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import finite_array
-from ..anatomy.glenoid import Glenoid
+from ..anatomy.glenoid import DIRECTION_NAMES, Glenoid
 from ..errors import InputError
 
-DIRECTION_NAMES = ("superior", "antero-superior", "anterior", "antero-inferior", "inferior",
-                   "postero-inferior", "posterior", "postero-superior")
-DIRECTION_ANGLES = np.radians(np.arange(0, 360, 45))
 
 #: Default directional limits: the Lippitt-fitted polynomial of Hasan et al.
 #: (2025) as tabulated in data/reference/T1_stability_ratios.csv (rows
@@ -202,18 +199,6 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return points[ConvexHull(points).vertices]
 
 
-def _inside(p: np.ndarray, poly: np.ndarray) -> bool:
-    x, y = p
-    inside = False
-    n = len(poly)
-    for i in range(n):
-        x1, y1 = poly[i]
-        x2, y2 = poly[(i + 1) % n]
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
-    return inside
-
-
 def make_criterion(name: str | None, limits=None):
     """``none`` / ``geometric`` / ``ratio`` (optionally with limits) -> criterion or None."""
     if name in (None, "none"):
@@ -226,4 +211,4 @@ def make_criterion(name: str | None, limits=None):
 
 
 __all__ = ["RatioCriterion", "LoadDependentRatioCriterion", "GeometricCriterion", "StabilityEval", "glenoid_components", "make_criterion",
-           "DIRECTION_NAMES", "DIRECTION_ANGLES", "DEFAULT_LIMITS"]
+           "DIRECTION_NAMES", "DEFAULT_LIMITS"]

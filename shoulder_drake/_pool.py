@@ -1,0 +1,91 @@
+"""One process pool for every parallel sweep (wrapping blocks, stability-table rows).
+
+``map_jobs(fn, jobs, state=..., processes=n)`` returns ``[fn(state, job) for
+job in jobs]`` in order.  With ``n > 1`` it runs a
+``concurrent.futures.ProcessPoolExecutor`` of the platform's default start
+method: the shared, read-only ``state`` (a prepared wrapper, a contact
+plant) reaches each worker once, through the pool initializer -- inherited
+for free under ``fork``, pickled under ``spawn`` (macOS, Windows), so state
+objects must pickle (a contact plant rebuilds itself from its recipe).  The
+parent process never stores anything in a module global for the workers to
+find; each worker keeps its own copy of the state it was initialised with.
+
+Interrupts: workers ignore SIGINT, so Ctrl-C reaches only the parent, which
+terminates the workers, cancels what is queued and re-raises
+``KeyboardInterrupt`` at once -- no worker outlives the run.
+"""
+
+from __future__ import annotations
+
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Callable, Sequence, TypeVar
+
+from ._checks import positive_int
+
+J = TypeVar("J")
+R = TypeVar("R")
+
+# The worker's own copy of the state it was initialised with (set only inside worker processes).
+_worker: dict[str, Any] = {}
+
+
+def _init(fn: Callable, state: Any) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker["fn"], _worker["state"] = fn, state
+
+
+def _call(job: Any) -> Any:
+    return _worker["fn"](_worker["state"], job)
+
+
+def _terminate(ex: ProcessPoolExecutor) -> None:
+    stop = getattr(ex, "terminate_workers", None)  # Python >= 3.14
+    if stop is not None:
+        stop()
+        return
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        try:
+            p.terminate()
+        except Exception:  # pragma: no cover - already gone
+            pass
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        p.join(timeout=1.0)
+
+
+def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None, processes: int = 1,
+             on_result: Callable[[int, R], None] | None = None) -> list[R]:
+    """``[fn(state, job) for job in jobs]``, in order, on up to ``processes`` worker processes.
+
+    Parameters
+    ----------
+    fn : picklable (module-level) callable ``(state, job) -> result``
+    jobs : sequence of picklable jobs
+    state : shared read-only state, sent to each worker once
+    processes : int >= 1; 1 (or a single job) runs in this process
+    on_result : called as ``on_result(i, result)`` as results arrive in order (progress bars)
+    """
+    processes = positive_int("processes", processes)
+    jobs = list(jobs)
+    out: list[R] = []
+    if processes == 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            out.append(fn(state, job))
+            if on_result:
+                on_result(i, out[-1])
+        return out
+    ex = ProcessPoolExecutor(max_workers=min(processes, len(jobs)), initializer=_init, initargs=(fn, state))
+    try:
+        for i, r in enumerate(ex.map(_call, jobs)):
+            out.append(r)
+            if on_result:
+                on_result(i, r)
+    except BaseException:
+        _terminate(ex)
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+    return out
+
+
+__all__ = ["map_jobs"]

@@ -230,6 +230,15 @@ class BoneMesh:
         d2, face, c = self._aabb.squared_distance(self.refined_vertices, self.refined_faces, q)
         return np.asarray(c), np.sqrt(np.asarray(d2)), np.asarray(face)
 
+    def __getstate__(self) -> dict:
+        # The AABB tree (a libigl object) does not pickle; workers rebuild it on first use.
+        state = dict(self.__dict__)
+        state.pop("_aabb", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
     @cached_property
     def _aabb(self) -> "igl.AABB":
         # Built once per bone (~30 ms); makes each distance query ~1 ms.

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..anatomy.model import Anatomy
 from ..resources import find_resource, sdf_dir
-from ..wrapping.distance import cache_dir
+from .._cache import write_root as cache_dir
 from .articular import ArticularModel, ArticularParameters, build_articular
 
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import shoulder_drake as sd
 from shoulder_drake.forces import (
-    DEFAULT_LIMITS, METHODS, QP_METHODS, ForceProblem, GeometricCriterion, RatioCriterion, arm_weight, asfe,
+    DEFAULT_LIMITS, METHODS, QP_METHODS, ForceProblem, GeometricCriterion, RatioCriterion, arm_weight, solve_asfe,
     force_at, solve_forces, solve_qp, tangential_load, torque,
 )
 
@@ -82,7 +82,7 @@ def test_beyond_capacity_is_infeasible(method):
 
 
 def test_asfe_planar_shares_by_pcsa():
-    s = asfe(planar(R2, A2, MOM))
+    s = solve_asfe(planar(R2, A2, MOM))
     assert s.status == "converged"
     assert s.relative_residual() <= 1e-3
     # One component, both muscles oppose it: Equ. 14 distributes in proportion to PCSA.
@@ -209,7 +209,7 @@ def test_geometric_criterion_on_the_rim(anatomy):
 
 def test_asfe_records_its_choices(anatomy, sweep):
     prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose))
-    s = asfe(prob, RatioCriterion())
+    s = solve_asfe(prob, RatioCriterion())
     assert s.status == "converged" and s.relative_residual() <= 1e-3
     assert 0.2 <= s.detail("threshold") <= 1.4
     assert s.detail("loops") > 0 and "tolerance" in s.detail("stop_reason")
@@ -259,10 +259,10 @@ def test_hanging_arm_is_stabilised_by_the_cuff(anatomy, sweep, method):
     # balanced -- a tolerance relative to |M_ext| = 0 alone can never be met.
     load = arm_weight(sweep[0].pose)
     prob = ForceProblem.from_paths(anatomy, sweep[0], load)
-    assert np.linalg.norm(prob.external_moment) < 1e-9
+    assert np.linalg.norm(prob.external_moment_Nm) < 1e-9
     sol = solve_forces(prob, method, RatioCriterion())
     assert sol.status in ("optimal", "converged"), dict(sol.details)
     assert sol.stable and sol.compression_N > 0
-    assert np.linalg.norm(sol.residual_moment_Nm) <= 1e-3 * np.linalg.norm(sol.forces_N @ np.abs(prob.moment_arms)) + 1e-6
+    assert np.linalg.norm(sol.residual_moment_Nm) <= 1e-3 * np.linalg.norm(sol.forces_N @ np.abs(prob.moment_arms_m)) + 1e-6
     if method == "asfe":
         assert sol.rotator_cuff_supplement_fraction > 0

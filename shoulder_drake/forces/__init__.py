@@ -8,13 +8,15 @@ method name, and always returns a :class:`ForceSolution`.
 from __future__ import annotations
 
 from ..errors import InputError
-from .asfe import ASFEParameters, asfe
+from .asfe import ASFEParameters, solve_asfe
 from .criteria import QP_METHODS, solve_qp
+from .given import given_solution, parse_forces, read_forces_json
 from .loads import Load, PointForce, arm_weight, force_at, tangential_load, thorax_load, torque
 from .problem import ForceProblem
 from .results import ForceSolution
 from .stability import (
-    DEFAULT_LIMITS, DIRECTION_NAMES, GeometricCriterion, RatioCriterion, StabilityEval, make_criterion,
+    DEFAULT_LIMITS, DIRECTION_NAMES, GeometricCriterion, LoadDependentRatioCriterion, RatioCriterion, StabilityEval,
+    make_criterion,
 )
 
 METHODS = ("asfe",) + QP_METHODS
@@ -28,16 +30,25 @@ def solve_forces(problem: ForceProblem, method: str = "asfe", stability=None,
     For ASFE it drives the rotator-cuff supplement loop; for the QPs it adds
     the stability cone as constraints.
     """
-    crit = make_criterion(stability) if isinstance(stability, str) or stability is None else stability
+    if not isinstance(problem, ForceProblem):
+        raise InputError(f"problem must be a ForceProblem, given {type(problem).__name__}.")
+    if isinstance(stability, str) or stability is None:
+        crit = make_criterion(stability)
+    elif isinstance(stability, (RatioCriterion, GeometricCriterion, LoadDependentRatioCriterion)):
+        crit = stability
+    else:
+        raise InputError(f"stability must be 'none', 'geometric', 'ratio' or a stability criterion, given "
+                         f"{stability!r}.")
     if method == "asfe":
-        return asfe(problem, crit, params)
+        return solve_asfe(problem, crit, params)
     if method in QP_METHODS:
         return solve_qp(problem, method, crit)
     raise InputError(f"method must be one of {list(METHODS)}, given {method!r}.")
 
 
 __all__ = [
-    "solve_forces", "METHODS", "QP_METHODS", "asfe", "ASFEParameters", "solve_qp", "ForceProblem", "ForceSolution",
+    "solve_forces", "METHODS", "QP_METHODS", "solve_asfe", "ASFEParameters", "given_solution", "parse_forces",
+    "read_forces_json", "LoadDependentRatioCriterion", "solve_qp", "ForceProblem", "ForceSolution",
     "Load", "PointForce", "arm_weight", "force_at", "tangential_load", "thorax_load", "torque",
     "RatioCriterion", "GeometricCriterion", "StabilityEval", "make_criterion", "DEFAULT_LIMITS", "DIRECTION_NAMES",
 ]

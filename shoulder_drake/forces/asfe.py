@@ -73,7 +73,7 @@ from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ASFEParameters:
     """ASFE's parameters; defaults are the thesis's values (SPEC §3)."""
 
@@ -101,7 +101,7 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
     The reference implementation in numpy; :func:`_runs` uses the compiled
     kernel, which performs the same steps.
     """
-    m = problem.moment_arms  # (K, 3)
+    m = problem.moment_arms_m  # (K, 3)
     fmax = problem.fmax_N
     able = problem.enabled & (fmax > 0)
     R = problem.pcsa_m2 / problem.pcsa_m2.max()  # PCSA ratio to the reference (largest) segment
@@ -109,7 +109,7 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
     F = np.tile(np.minimum(F0, fmax), (T, 1))
     off = np.tile(~able, (T, 1)) | (F >= fmax)
     tol = _tolerance(problem, F0, p)
-    V = problem.external_moment + F @ m  # (T, 3)
+    V = problem.external_moment_Nm + F @ m  # (T, 3)
     status = [""] * T
     reason = [""] * T
     loops = np.zeros(T, np.int64)
@@ -193,7 +193,7 @@ def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p
         stop(running & (step.max(1) <= 0), "infeasible", "redistribution left no force to apply")
         step[~running] = 0.0
         F_new = np.minimum(F + step, fmax)
-        V_new = problem.external_moment + F_new @ m
+        V_new = problem.external_moment_Nm + F_new @ m
         stalled = running & np.all(np.abs(F_new - F) <= 1e-12, axis=1)
         stop(stalled, "infeasible", "forces stopped changing before balance")
         F = F_new
@@ -209,8 +209,8 @@ def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> floa
     is larger -- with the arm hanging M_ext is zero, and a tolerance relative
     to it alone could never be met once the cuff supplement is switched on.
     """
-    ext = float(np.linalg.norm(problem.external_moment))
-    start = float(np.linalg.norm(problem.external_moment + np.minimum(F0, problem.fmax_N) @ problem.moment_arms))
+    ext = float(np.linalg.norm(problem.external_moment_Nm))
+    start = float(np.linalg.norm(problem.external_moment_Nm + np.minimum(F0, problem.fmax_N) @ problem.moment_arms_m))
     return p.tolerance * max(ext, start, 1e-9)
 
 
@@ -218,14 +218,14 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     """All threshold runs with the compiled kernel (same steps as :func:`_runs_numpy`)."""
     from ._asfe_kernel import REASONS, run_one
 
-    m = np.ascontiguousarray(problem.moment_arms, dtype=float)
+    m = np.ascontiguousarray(problem.moment_arms_m, dtype=float)
     fmax = np.ascontiguousarray(problem.fmax_N, dtype=float)
     able = problem.enabled & (fmax > 0)
     R = problem.pcsa_m2 / problem.pcsa_m2.max()
     tol = _tolerance(problem, F0, p)
     forces, status, loops, reason = [], [], [], []
     for th in thresholds:
-        F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment, float),
+        F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment_Nm, float),
                              np.asarray(F0, float), float(th), p.shrink, tol, p.max_loops, p.stall_loops,
                              p.redistribution_margin)
         forces.append(F)
@@ -241,13 +241,13 @@ def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters):
     best, best_norm = None, np.inf
     for t, st in enumerate(runs.status):
         if st == "converged":
-            n = float(np.linalg.norm(problem.joint_reaction_J(runs.forces[t])))
+            n = float(np.linalg.norm(problem.joint_reaction_J_N(runs.forces[t])))
             if n < best_norm:
                 best, best_norm = t, n
     return best, runs
 
 
-def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = None) -> ForceSolution:
+def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = None) -> ForceSolution:
     """Estimate muscle forces with ASFE (module docstring).
 
     Parameters
@@ -273,7 +273,7 @@ def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = 
     x = 0.0
     rc = problem.rotator_cuff & problem.enabled
     if best is not None and stability is not None and problem.glenoid is not None and rc.any():
-        ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J(runs.forces[best]))
+        ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(runs.forces[best]))
         n_steps = int(round(p.supplement_max / p.supplement_step))
         k = 0
         while not ev.stable and k < n_steps:  # raise the ground level step by step (thesis)
@@ -285,13 +285,13 @@ def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = 
             if cand is None:
                 continue
             best, runs, x = cand, cr, level
-            ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J(runs.forces[best]))
+            ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(runs.forces[best]))
     common = dict(total_loops=total, supplement_sweeps=sweeps,
                   thresholds_converged=int(sum(st == "converged" for st in runs.status)))
     if best is None:
         from .criteria import balance_feasible
 
-        t = int(np.argmin(np.linalg.norm(problem.external_moment + runs.forces @ problem.moment_arms, axis=1)))
+        t = int(np.argmin(np.linalg.norm(problem.external_moment_Nm + runs.forces @ problem.moment_arms_m, axis=1)))
         # Tell "no muscle set can balance this load" (an exact LP) from ASFE
         # itself failing on a load that some forces could balance.
         if balance_feasible(problem):
@@ -306,4 +306,4 @@ def asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = 
                          stop_reason=runs.reason[best], **common)
 
 
-__all__ = ["asfe", "ASFEParameters"]
+__all__ = ["solve_asfe", "ASFEParameters"]

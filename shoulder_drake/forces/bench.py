@@ -9,7 +9,7 @@ import numpy as np
 from ..anatomy.frames import Pose
 from ..anatomy.model import load_anatomy
 from ..wrapping import wrap_many
-from . import METHODS, ForceProblem, RatioCriterion, asfe, solve_forces, solve_qp
+from . import METHODS, ForceProblem, RatioCriterion, solve_asfe, solve_forces, solve_qp
 from .cases import elevation_load
 from .criteria import QP_METHODS
 
@@ -33,12 +33,12 @@ def bench_forces() -> dict:
     sweep = wrap_many(a, poses, progress=False)
     problems = [ForceProblem.from_paths(a, p, elevation_load(p.pose)) for p in sweep]
     t0 = time.perf_counter()
-    asfe(problems[1])  # loads (or compiles, the very first time) the numba kernel
+    solve_asfe(problems[1])  # loads (or compiles, the very first time) the numba kernel
     t_first = time.perf_counter() - t0
     t_asfe, t_qp, t_qps = [], [], []
     for prob in problems[1:]:
         t0 = time.perf_counter()
-        asfe(prob)
+        solve_asfe(prob)
         t_asfe.append(time.perf_counter() - t0)
         for method in QP_METHODS:
             t0 = time.perf_counter()

@@ -67,8 +67,8 @@ def co_contraction(problem: ForceProblem, sol: ForceSolution) -> tuple[float, fl
     defined on every axis (also where the external moment is zero) and NaN
     only when there is no external moment at all.
     """
-    contrib = sol.forces_N[:, None] * problem.moment_arms  # (K, 3)
-    ext = float(np.linalg.norm(problem.external_moment))
+    contrib = sol.forces_N[:, None] * problem.moment_arms_m  # (K, 3)
+    ext = float(np.linalg.norm(problem.external_moment_Nm))
     if ext == 0:
         return (float("nan"),) * 3  # type: ignore[return-value]
     pos = np.where(contrib > 0, contrib, 0.0).sum(0)

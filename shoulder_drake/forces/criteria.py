@@ -52,7 +52,7 @@ def _stability_rows(problem: ForceProblem, criterion) -> tuple[np.ndarray, np.nd
         normals, h = criterion.halfspaces(g)
     else:
         raise InputError(f"stability criterion must be ratio or geometric, given {criterion!r}.")
-    U, Fe = problem.lines_of_action, problem.external_force_J
+    U, Fe = problem.lines_of_action, problem.external_force_J_N
     # R(F) = U^T F + Fe;  C = -n.R ; S = (s.R, a.R)
     cU, cE = -(U @ g.normal), -(Fe @ g.normal)
     sU = np.column_stack([U @ g.superior, U @ g.anterior])
@@ -80,7 +80,7 @@ def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=N
     sol = _solve_qp(problem, method, None)
     for _ in range(5):
         if sol.status not in ("optimal",) or (problem.glenoid is not None and
-                                               stability.evaluate(problem.glenoid, sol.joint_reaction_J).stable):
+                                               stability.evaluate(problem.glenoid, sol.joint_reaction_J_N).stable):
             break
         # Limits at a compression 0.5 % above the last one: they fall with
         # compression, so the next solution (which presses a little harder
@@ -125,10 +125,10 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     rows, lo, hi = [], [], []
     # Moment equations (in N m, scaled): m^T x * scale = -M_ext
     ma = np.zeros((3, n_var))
-    ma[:, :K] = problem.moment_arms.T * scale
+    ma[:, :K] = problem.moment_arms_m.T * scale
     rows.append(ma)
-    lo.append(-problem.external_moment)
-    hi.append(-problem.external_moment)
+    lo.append(-problem.external_moment_Nm)
+    hi.append(-problem.external_moment_Nm)
     # Bounds 0 <= x <= fmax / scale.
     box = np.zeros((K, n_var))
     box[:, :K] = np.eye(K)
@@ -175,8 +175,8 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
         F = np.clip(x * scale, 0.0, fmax)
         # Relative to the larger of the external and the muscles' own moments:
         # with the arm hanging M_ext is 0 and the cone alone calls for forces.
-        ref = max(float(np.linalg.norm(problem.external_moment)),
-                  float(np.linalg.norm(F @ np.abs(problem.moment_arms))))
+        ref = max(float(np.linalg.norm(problem.external_moment_Nm)),
+                  float(np.linalg.norm(F @ np.abs(problem.moment_arms_m))))
         status = "optimal" if np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6) else "not_converged"
     else:
         status = "not_converged"
@@ -191,7 +191,7 @@ def balance_feasible(problem: ForceProblem) -> bool:
     from scipy.optimize import linprog
 
     fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
-    res = linprog(np.zeros(problem.n), A_eq=problem.moment_arms.T, b_eq=-problem.external_moment,
+    res = linprog(np.zeros(problem.n), A_eq=problem.moment_arms_m.T, b_eq=-problem.external_moment_Nm,
                   bounds=list(zip(np.zeros(problem.n), fmax)), method="highs")
     return res.status == 0
 
@@ -202,8 +202,8 @@ def _min_max_lp(problem: ForceProblem, scale: float, fmax: np.ndarray, pcsa: np.
 
     K = problem.n
     c = np.r_[np.zeros(K), 1.0]
-    A_eq = np.c_[problem.moment_arms.T * scale, np.zeros(3)]
-    b_eq = -problem.external_moment
+    A_eq = np.c_[problem.moment_arms_m.T * scale, np.zeros(3)]
+    b_eq = -problem.external_moment_Nm
     A_ub = [np.c_[np.eye(K), -pcsa[:, None]]]
     b_ub = [np.zeros(K)]
     if stab is not None:

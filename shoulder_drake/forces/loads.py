@@ -118,7 +118,12 @@ def tangential_load(pose: Pose, axis: str, moment_Nm: float, distance_m: float =
     the humerus and to that axis.
     """
     ax = pose.motion_axes
-    e = {"elevation": ax.elevation, "plane_of_elevation": ax.plane_of_elevation}[axis]
+    axes = {"elevation": ax.elevation, "plane_of_elevation": ax.plane_of_elevation}
+    if axis not in axes:
+        from ..errors import InputError
+
+        raise InputError(f"axis must be one of {list(axes)}, given {axis!r}.")
+    e = axes[axis]
     r = pose.shaft_direction * distance_m
     f_dir = np.cross(e, r)
     f_dir /= np.linalg.norm(f_dir)

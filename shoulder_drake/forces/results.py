@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._json import jsonable
+from .._repr import summary_repr
 from ..errors import InputError
 from .problem import ForceProblem
 from .stability import StabilityEval, glenoid_components
@@ -14,7 +16,7 @@ from .stability import StabilityEval, glenoid_components
 BALANCED = ("optimal", "converged")
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class ForceSolution:
     """Muscle forces and the joint reaction for one problem and method.
 
@@ -25,7 +27,7 @@ class ForceSolution:
         ``optimal`` / ``converged`` (balanced), ``infeasible``, ``not_converged``.
     ids : tuple of str
     forces_N : (K,) float, N
-    joint_reaction_J : (3,) float, N, force of the humerus on the glenoid in J
+    joint_reaction_J_N : (3,) float, N, force of the humerus on the glenoid in J
     compression_N, superior_shear_N, anterior_shear_N : float, N, in the glenoid frame
     joint_reaction_N : float, N, magnitude
     stability_ratio : float, |shear| / compression
@@ -47,7 +49,7 @@ class ForceSolution:
     status: str
     ids: tuple[str, ...]
     forces_N: np.ndarray
-    joint_reaction_J: np.ndarray
+    joint_reaction_J_N: np.ndarray
     compression_N: float
     superior_shear_N: float
     anterior_shear_N: float
@@ -63,6 +65,12 @@ class ForceSolution:
     external_moment_Nm: np.ndarray
     wall_time_s: float
     details: tuple[tuple[str, object], ...] = field(default=())
+
+    __repr__ = summary_repr
+
+    @property
+    def joint_reaction_J(self) -> np.ndarray:  # TODO(issue 10): transitional alias, removed in the naming pass
+        return self.joint_reaction_J_N
 
     @property
     def balanced(self) -> bool:
@@ -89,11 +97,32 @@ class ForceSolution:
         return res / ext if ext > 0 else (0.0 if res == 0 else float("inf"))
 
 
+    def to_dict(self) -> dict:
+        """JSON-ready summary (the ``forces --json`` schema); non-finite numbers become None."""
+        return jsonable({
+            "method": self.method, "status": self.status,
+            "forces_N": dict(zip(self.ids, self.forces_N.tolist())),
+            "joint_reaction_N": {"J": self.joint_reaction_J_N, "compression": self.compression_N,
+                                 "superior_shear": self.superior_shear_N, "anterior_shear": self.anterior_shear_N},
+            "joint_reaction_magnitude_N": self.joint_reaction_N,
+            "stability_ratio": self.stability_ratio,
+            "stability_direction_deg": float(np.degrees(self.stability_direction_rad)),
+            "stability_limit": self.stability_limit, "stable": self.stable,
+            "stability_criterion": self.stability_criterion, "stability_enforced": self.stability_enforced,
+            "rotator_cuff_supplement_fraction": self.rotator_cuff_supplement_fraction,
+            "residual_moment_Nm": self.residual_moment_Nm, "external_moment_Nm": self.external_moment_Nm,
+            "details": {k: (v if isinstance(v, (int, float, str, type(None))) else str(v)) for k, v in self.details},
+            "wall_time_s": self.wall_time_s,
+        })
+
+
 def make_solution(problem: ForceProblem, method: str, status: str, forces: np.ndarray, criterion,
                   wall_time_s: float, supplement: float = 0.0, **details) -> ForceSolution:
     """Assemble a :class:`ForceSolution` (joint reaction, glenoid components, stability)."""
+    # Solvers meet their bounds to ~1e-9: tiny negative forces are rounding, clipped here.
+    # (Given forces are checked for sign before they get here: forces.given.)
     F = np.clip(np.asarray(forces, float), 0.0, None)
-    R = problem.joint_reaction_J(F)
+    R = problem.joint_reaction_J_N(F)
     from .stability import RatioCriterion
 
     judge = criterion if criterion is not None else RatioCriterion()
@@ -104,17 +133,18 @@ def make_solution(problem: ForceProblem, method: str, status: str, forces: np.nd
         ratio = shear / c if c > 0 else float("inf")
         direction = float(np.arctan2(a, s) % (2 * np.pi))
         limit = ev.limit
-        stable = ev.stable
+        # Forces that do not balance the load are no solution, so they cannot be "stable".
+        stable = bool(ev.stable) and status not in ("infeasible", "not_converged")
     else:
         c = s = a = ratio = direction = limit = float("nan")
         stable = None
     return ForceSolution(
-        method=method, status=status, ids=problem.ids, forces_N=F, joint_reaction_J=R, compression_N=c,
+        method=method, status=status, ids=problem.ids, forces_N=F, joint_reaction_J_N=R, compression_N=c,
         superior_shear_N=s, anterior_shear_N=a, joint_reaction_N=float(np.linalg.norm(R)), stability_ratio=ratio,
         stability_direction_rad=direction, stability_limit=limit, stable=stable,
         stability_criterion=judge.name, stability_enforced=criterion is not None,
         rotator_cuff_supplement_fraction=float(supplement),
-        residual_moment_Nm=problem.residual(F), external_moment_Nm=problem.external_moment.copy(),
+        residual_moment_Nm=problem.residual(F), external_moment_Nm=problem.external_moment_Nm.copy(),
         wall_time_s=float(wall_time_s), details=tuple(details.items()))
 
 

@@ -20,12 +20,13 @@ from ..errors import InputError
 
 #: Default directional limits: the Lippitt-fitted polynomial of Hasan et al.
 #: (2025) as tabulated in data/reference/T1_stability_ratios.csv (rows
-#: T1-004..T1-011; labels tentative), 50 N compression, labrum intact.  The
-#: contact model (issue 5) will supply computed limits.
+#: T1-004..T1-011; labels tentative), 50 N compression, labrum intact.  Used
+#: when no computed limits are given; the elevation study uses the contact
+#: model's own ratios instead (:func:`shoulder_drake.contact.stability.stability_table`).
 DEFAULT_LIMITS = (0.509, 0.336, 0.273, 0.427, 0.534, 0.444, 0.296, 0.350)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StabilityEval:
     """Result of a stability test on one joint reaction.
 
@@ -102,7 +103,8 @@ class RatioCriterion:
         c, s, a, ratio, d = _ratio(glenoid, F_J)
         lim = self.limit(d)
         # 1e-6 relative: the QP solvers meet their cone to about that accuracy.
-        return StabilityEval(c, s, a, ratio, d, lim, bool(c > 0 and ratio <= lim * (1 + 1e-6)))
+        return StabilityEval(compression_N=c, superior_N=s, anterior_N=a, ratio=ratio, direction_rad=d, limit=lim,
+                             stable=bool(c > 0 and ratio <= lim * (1 + 1e-6)))
 
     def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
         """The limit polygon's edges: rows (k_s, k_a) and offsets h with
@@ -170,12 +172,14 @@ class GeometricCriterion:
     def evaluate(self, glenoid: Glenoid, F_J: np.ndarray) -> StabilityEval:
         c, s, a, ratio, d = _ratio(glenoid, F_J)
         if c <= 0:  # pulls away from the glenoid
-            return StabilityEval(c, s, a, ratio, d, float("nan"), False)
+            return StabilityEval(compression_N=c, superior_N=s, anterior_N=a, ratio=ratio, direction_rad=d,
+                                 limit=float("nan"), stable=False)
         # The line through the head centre meets the glenoid plane (at distance
         # D = |bone centre|) at D * shear / compression; same convex cone as the QP constraints (points on the rim count as inside).
         normals, h = self.halfspaces(glenoid)
         S = np.array([s, a]) / c
-        return StabilityEval(c, s, a, ratio, d, float("nan"), bool(np.max(normals @ S - h) <= 1e-9))
+        return StabilityEval(compression_N=c, superior_N=s, anterior_N=a, ratio=ratio, direction_rad=d,
+                             limit=float("nan"), stable=bool(np.max(normals @ S - h) <= 1e-9))
 
     def halfspaces(self, glenoid: Glenoid) -> tuple[np.ndarray, np.ndarray]:
         """Limits of the equivalent cone: the rim outline seen from the head centre,

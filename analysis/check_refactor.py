@@ -1,0 +1,99 @@
+"""Check that a refactor left the main job's numbers unchanged.
+
+Runs the README's main job (``shoulder-drake elevation``, 0-80 deg in 10 deg
+steps, all methods) -- or reads a CSV it wrote (``--csv``) -- and compares it
+column by column, every column except ``time_*``, with the CSV kept in
+``tests/data/`` (written by the main job at commit 222b331, before the
+issue-10 refactor).  Numeric cells must agree to ``--rtol`` (default 1e-9,
+i.e. to the printed digits); text cells exactly.  Columns added since
+(e.g. the version and anatomy id) are reported, not compared.
+
+When a later change moves the numbers on purpose (new anatomy, new
+paths), regenerate the reference with ``--write-reference`` and name the
+commit in ``REFERENCE`` below and in the test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+#: The reference CSV and the commit that wrote it.
+REFERENCE = ROOT / "tests" / "data" / "main_job_222b331.csv"
+REFERENCE_COMMIT = "222b331"
+
+
+def read_table(path: Path) -> list[dict[str, str]]:
+    """Rows of an elevation CSV as dicts; a leading ``#`` parameter line (older format) is skipped."""
+    with path.open(newline="", encoding="utf-8") as fh:
+        lines = [ln for ln in fh if not ln.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def _num(s: str) -> float | None:
+    try:
+        return float(s)
+    except ValueError:
+        return None
+
+
+def compare(new: list[dict[str, str]], ref: list[dict[str, str]], rtol: float = 1e-9) -> list[str]:
+    """Differences between two main-job tables (empty when they agree)."""
+    problems: list[str] = []
+    if len(new) != len(ref):
+        return [f"{len(new)} rows, reference has {len(ref)}"]
+    cols = [c for c in ref[0] if not c.startswith("time_")]
+    missing = [c for c in cols if c not in new[0]]
+    if missing:
+        problems.append(f"columns missing: {missing}")
+    for i, (a, b) in enumerate(zip(new, ref)):
+        for c in cols:
+            if c in missing:
+                continue
+            x, y = a[c], b[c]
+            fx, fy = _num(x), _num(y)
+            if fx is not None and fy is not None:
+                same = (math.isnan(fx) and math.isnan(fy)) or math.isclose(fx, fy, rel_tol=rtol, abs_tol=1e-12)
+            else:
+                same = x == y
+            if not same:
+                problems.append(f"row {i} ({b.get('method')}, {b.get('elevation_deg')} deg) {c}: {x} != {y}")
+    return problems
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap.add_argument("--csv", type=Path, help="an elevation.csv to check (default: run the main job now)")
+    ap.add_argument("--rtol", type=float, default=1e-9)
+    ap.add_argument("--write-reference", action="store_true", help="overwrite the reference with this run")
+    args = ap.parse_args(argv)
+    csv_path = args.csv
+    if csv_path is None:
+        out = Path(tempfile.mkdtemp(prefix="check_refactor_"))
+        subprocess.run([sys.executable, "-m", "shoulder_drake.cli", "elevation", "--out", str(out), "--quiet"],
+                       check=True)
+        csv_path = out / "elevation.csv"
+    new = read_table(csv_path)
+    if args.write_reference:
+        REFERENCE.write_bytes(csv_path.read_bytes())
+        print(f"wrote {REFERENCE}")
+        return 0
+    problems = compare(new, read_table(REFERENCE), args.rtol)
+    extra = [c for c in new[0] if c not in read_table(REFERENCE)[0]] if new else []
+    if extra:
+        print(f"new columns (not compared): {extra}")
+    for p in problems[:50]:
+        print(p)
+    print(f"{len(new)} rows checked against {REFERENCE.name} (commit {REFERENCE_COMMIT}): "
+          f"{'identical' if not problems else f'{len(problems)} differences'}")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

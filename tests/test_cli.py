@@ -76,7 +76,6 @@ def test_forces_disable(capsys):
 
 
 def test_stability_ratios_json(capsys):
-    pytest.importorskip("pydrake")
     assert main(["stability-ratios", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert list(d["directions"]) == ["superior", "antero-superior", "anterior", "antero-inferior", "inferior",
@@ -85,7 +84,6 @@ def test_stability_ratios_json(capsys):
 
 
 def test_equilibrium_json(capsys, tmp_path):
-    pytest.importorskip("pydrake")
     assert main(["forces", "--method", "sum-force2", "--elevation-deg", "30", "--json"]) == 0
     forces = tmp_path / "forces.json"
     forces.write_text(capsys.readouterr().out)
@@ -102,14 +100,13 @@ def test_equilibrium_json(capsys, tmp_path):
 
 
 def test_elevation_command_writes_outputs(capsys, tmp_path):
-    pytest.importorskip("pydrake")
     assert main(["elevation", "--out", str(tmp_path), "--elevations-deg", "10", "20", "10", "--methods",
                  "sum-stress2", "--disable", "SSP1,SSP2", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     names = {p.rsplit("/", 1)[-1] for p in d["files"]}
     assert {"elevation.csv", "elevation.json", "fig36_moment_arms.png", "fig37_muscle_forces.png",
             "fig38_joint_reaction.png", "fig39_translations.png", "fig40_rc_supplement.png"} <= names
-    header = (tmp_path / "elevation.csv").read_text().splitlines()[1].split(",")
+    header = (tmp_path / "elevation.csv").read_text().splitlines()[0].split(",")
     for col in ("method", "elevation_deg", "joint_reaction_N", "translation_superior_mm", "translation_anterior_mm",
                 "rc_supplement_fraction", "stability_ratio", "force_SSP1_N"):
         assert col in header
@@ -121,8 +118,12 @@ def test_elevation_defaults_are_the_main_job():
     from shoulder_drake.forces import METHODS
 
     args = build_parser().parse_args(["elevation", "--out", "x"])
+    from shoulder_drake.studies import DEFAULT_BODY_MASS_KG, DEFAULT_PROCESSES, DEFAULT_STABILITY_MARGIN
+
     assert args.methods.split(",") == list(METHODS)
     assert tuple(args.elevations_deg) == (0.0, 80.0, 10.0) and args.stability == "ratio"
+    assert (args.body_mass_kg, args.stability_margin, args.processes) == \
+        (DEFAULT_BODY_MASS_KG, DEFAULT_STABILITY_MARGIN, DEFAULT_PROCESSES)
 
 
 def test_elevation_bad_range(capsys, tmp_path):

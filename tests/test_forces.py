@@ -213,7 +213,10 @@ def test_asfe_records_its_choices(anatomy, sweep):
     assert s.status == "converged" and s.relative_residual() <= 1e-3
     assert 0.2 <= s.detail("threshold") <= 1.4
     assert s.detail("loops") > 0 and "tolerance" in s.detail("stop_reason")
-    assert s.rotator_cuff_supplement_fraction >= 0.0
+    # The supplement is a level on the ASFE ladder: a whole number of steps, within the cap.
+    p = sd.ASFEParameters()
+    steps = s.rotator_cuff_supplement_fraction / p.supplement_step
+    assert 0 <= s.rotator_cuff_supplement_fraction <= p.supplement_max and abs(steps - round(steps)) < 1e-9
 
 
 @pytest.mark.parametrize("k", [1, 3, 5])

@@ -11,22 +11,15 @@ import pytest
 import shoulder_drake as sd
 from shoulder_drake.errors import InputError
 
-pytest.importorskip("pydrake")
-
-from shoulder_drake.studies import elevation  # noqa: E402
+from shoulder_drake.studies import elevation_study
 
 REQUIRED_COLUMNS = ("method", "elevation_deg", "joint_reaction_N", "translation_superior_mm",
                     "translation_anterior_mm", "rc_supplement_fraction", "stability_ratio")
 
 
 @pytest.fixture(scope="module")
-def anatomy():
-    return sd.load_anatomy()
-
-
-@pytest.fixture(scope="module")
 def study(anatomy):
-    return elevation(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"), progress=False)
+    return elevation_study(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"))
 
 
 def test_rows_balance_and_seat(anatomy, study):
@@ -38,15 +31,17 @@ def test_rows_balance_and_seat(anatomy, study):
         # The seat found by the contact stage balances the reaction the forces stage produced.
         assert r.equilibrium_status == "converged"
         assert eq.residual_N <= 1e-3 * r.joint_reaction_N + 0.01
-        assert np.linalg.norm(eq.contact_force_J + sol.joint_reaction_J) <= 1e-3 * r.joint_reaction_N + 0.01
+        assert np.linalg.norm(eq.contact_force_J + sol.joint_reaction_J_N) <= 1e-3 * r.joint_reaction_N + 0.01
         assert abs(r.translation_superior_mm) < 1.5 and abs(r.translation_anterior_mm) < 1.5
         assert r.contact_area_mm2 > 0 and r.peak_pressure_MPa > 0
         assert np.isclose(r.shear_N, np.hypot(r.superior_shear_N, r.anterior_shear_N))
         assert np.isclose(r.joint_reaction_bw, r.joint_reaction_N / (75.0 * 9.81))
     asfe = study.method_rows("asfe")
     assert asfe[2].joint_reaction_N > asfe[1].joint_reaction_N > asfe[0].joint_reaction_N
-    for k in ("contact_build", "stability_table", "wrapping", "forces", "equilibrium", "total"):
-        assert study.timings_s[k] >= 0
+    t = study.timings_s
+    stages = ("contact_build", "stability_table", "wrapping", "forces", "equilibrium")
+    # The stages are timed one after another inside the total.
+    assert all(t[k] > 0 for k in stages if k != "stability_table") and sum(t[k] for k in stages) <= t["total"]
 
 
 def test_limits_are_the_contact_model_ratios_times_the_margin(study):
@@ -61,17 +56,20 @@ def test_limits_are_the_contact_model_ratios_times_the_margin(study):
 
 def test_written_table_has_the_issue_columns_and_provenance(anatomy, study, tmp_path):
     csv_path, json_path = study.write(tmp_path)
-    lines = csv_path.read_text().splitlines()
-    params = json.loads(lines[0][2:])
+    # A plain table, header first, that the standard csv module reads as it is.
+    with csv_path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    data = json.loads(json_path.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    params = data["parameters"]
     assert params["anatomy"] == anatomy.identifier and params["shoulder_drake_version"] == sd.__version__
     assert params["articular"]["labrum"] is True and params["stability_margin"] == 0.95
     assert params["elevations_deg"] == [0.0, 30.0, 60.0]
-    rows = list(csv.DictReader(lines[1:]))
     assert len(rows) == 6
+    assert {r["anatomy"] for r in rows} == {anatomy.identifier}
+    assert {r["shoulder_drake_version"] for r in rows} == {sd.__version__}
     for c in REQUIRED_COLUMNS + tuple(f"force_{i}_N" for i in anatomy.muscle_ids):
         assert c in rows[0], c
     assert float(rows[1]["joint_reaction_N"]) == pytest.approx(study.rows[1].joint_reaction_N, rel=1e-5)
-    data = json.loads(json_path.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert data["ids"] == list(anatomy.muscle_ids) and len(data["rows"]) == 6
     assert data["rows"][1]["joint_reaction_N"] == pytest.approx(study.rows[1].joint_reaction_N)
 
@@ -79,21 +77,21 @@ def test_written_table_has_the_issue_columns_and_provenance(anatomy, study, tmp_
 def test_same_numbers_run_to_run(anatomy, study):
     from shoulder_drake.studies.bench import _numbers
 
-    again = elevation(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"), progress=False)
+    again = elevation_study(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"))
     assert _numbers(again) == _numbers(study)
 
 
 def test_supraspinatus_tear_shifts_load_to_the_deltoid(anatomy):
     ids = anatomy.muscle_ids
     e = np.radians([30.0])
-    intact = elevation(anatomy, e, "sum-stress2", progress=False).rows[0]
-    torn = elevation(anatomy, e, "sum-stress2", disable=("SSP1", "SSP2"), progress=False).rows[0]
+    intact = elevation_study(anatomy, e, "sum-stress2").rows[0]
+    torn = elevation_study(anatomy, e, "sum-stress2", disable=("SSP1", "SSP2")).rows[0]
     assert torn.forces_N[ids.index("SSP1")] == 0 and torn.forces_N[ids.index("SSP2")] == 0
     deltoid = [ids.index(f"DEL{k}") for k in range(1, 7)]
     assert sum(torn.forces_N[i] for i in deltoid) > sum(intact.forces_N[i] for i in deltoid)
     assert torn.stable and torn.equilibrium_status == "converged"
     # The comma-separated form ForceProblem accepts means the same here.
-    same = elevation(anatomy, e, "sum-stress2", disable="SSP1,SSP2", progress=False).rows[0]
+    same = elevation_study(anatomy, e, "sum-stress2", disable="SSP1,SSP2").rows[0]
     assert same.forces_N == torn.forces_N
 
 
@@ -101,14 +99,14 @@ def test_labrum_removal_lowers_the_limits(anatomy):
     from shoulder_drake.contact.articular import ArticularParameters
 
     e = np.radians([30.0])
-    intact = elevation(anatomy, e, "asfe", progress=False)
-    bare = elevation(anatomy, e, "asfe", articular=ArticularParameters(labrum=False), progress=False)
+    intact = elevation_study(anatomy, e, "asfe")
+    bare = elevation_study(anatomy, e, "asfe", articular=ArticularParameters(labrum=False))
     assert np.all(np.asarray(bare.stability_limits) < np.asarray(intact.stability_limits))
     assert bare.parameters["articular"]["labrum"] is False
 
 
 def test_heavy_loads_extend_the_stability_table(anatomy):
-    st = elevation(anatomy, np.radians([60.0]), "sum-stress2", hand_load_N=40.0, progress=False)
+    st = elevation_study(anatomy, np.radians([60.0]), "sum-stress2", hand_load_N=40.0)
     comp = st.parameters["stability_compressions_N"]
     assert len(comp) > 4 and max(r.compression_N for r in st.rows) <= comp[-1]
     assert len(st.stability_limits) == len(comp)
@@ -118,11 +116,11 @@ def test_custom_load_callable_and_fixed(anatomy):
     from shoulder_drake.forces import arm_weight
 
     e = np.radians([30.0])
-    base = elevation(anatomy, e, "sum-force2", progress=False).rows[0]
-    same = elevation(anatomy, e, "sum-force2", load=lambda pose: arm_weight(pose), progress=False).rows[0]
+    base = elevation_study(anatomy, e, "sum-force2").rows[0]
+    same = elevation_study(anatomy, e, "sum-force2", load=lambda pose: arm_weight(pose)).rows[0]
     assert same.joint_reaction_N == pytest.approx(base.joint_reaction_N, rel=1e-9)
     fixed = arm_weight(sd.Pose(0.0, e[0], 0.0))
-    assert elevation(anatomy, e, "sum-force2", load=fixed, progress=False).rows[0].joint_reaction_N == \
+    assert elevation_study(anatomy, e, "sum-force2", load=fixed).rows[0].joint_reaction_N == \
         pytest.approx(base.joint_reaction_N, rel=1e-9)
 
 
@@ -145,7 +143,7 @@ def test_bad_input_is_refused(anatomy, kwargs, match):
     args.update(kwargs)
     e = args.pop("elevations_rad")
     with pytest.raises(InputError, match=match):
-        elevation(anatomy, e, progress=False, **args)
+        elevation_study(anatomy, e, **args)
 
 
 def test_figure_references_exist_with_citations():

@@ -28,13 +28,16 @@ def test_tube_around_a_straight_line():
     assert m.volume == pytest.approx(0.5 * sides * np.sin(2 * np.pi / sides) * r * r * L, rel=1e-9)
 
 
-def test_tube_follows_a_bent_path_without_twisting():
+def test_tube_rings_lie_normal_to_a_bent_path():
     s = np.linspace(0, np.pi / 2, 30)
     pts = 0.05 * np.c_[np.cos(s), np.sin(s), np.zeros_like(s)]
     V, T = tube(pts, 1e-3, 8)
     ring = V[:-2].reshape(len(pts), 8, 3)
     # Every ring vertex is one radius from its centre and in the plane normal to the path.
     assert np.allclose(np.linalg.norm(ring - pts[:, None, :], axis=2), 1e-3)
+    tangent = np.gradient(pts, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1)[:, None]
+    assert np.abs(np.einsum("rsk,rk->rs", ring - pts[:, None, :], tangent)).max() < 1e-3 * 0.05
     with pytest.raises(ValueError, match="points"):
         tube(np.zeros((3, 3)), 1e-3)
 
@@ -50,7 +53,6 @@ def _chromium_or_skip() -> str:
 
 def test_view_page_renders_in_headless_chromium(tmp_path):
     """``shoulder-drake view`` serves a Meshcat page on localhost; Chromium renders it with the muscles on it."""
-    pytest.importorskip("pydrake")
     exe = _chromium_or_skip()
     from shoulder_drake.studies.scene import screenshot
 

@@ -203,6 +203,10 @@ def _hull(points: np.ndarray) -> np.ndarray:
     return points[ConvexHull(points).vertices]
 
 
+#: Names of the stability criteria (``make_criterion``, the CLI's ``--stability``).
+CRITERIA = ("none", "geometric", "ratio")
+
+
 def make_criterion(name: str | None, limits=None):
     """``none`` / ``geometric`` / ``ratio`` (optionally with limits) -> criterion or None."""
     if name in (None, "none"):
@@ -211,8 +215,8 @@ def make_criterion(name: str | None, limits=None):
         return GeometricCriterion()
     if name == "ratio":
         return RatioCriterion() if limits is None else RatioCriterion(tuple(limits))
-    raise InputError(f"stability must be one of ['none', 'geometric', 'ratio'], given {name!r}.")
+    raise InputError(f"stability must be one of {list(CRITERIA)}, given {name!r}.")
 
 
 __all__ = ["RatioCriterion", "LoadDependentRatioCriterion", "GeometricCriterion", "StabilityEval", "glenoid_components", "make_criterion",
-           "DIRECTION_NAMES", "DEFAULT_LIMITS"]
+           "DIRECTION_NAMES", "DEFAULT_LIMITS", "CRITERIA"]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..resources import reference_rows, short_citation
-from .elevation import ElevationStudy
+from .results import ElevationStudy
 
 #: Segment groups of the thesis's muscle panels.
 GROUPS = {

@@ -18,13 +18,18 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from .._repr import summary_repr
 from ..anatomy.model import Anatomy
 from ..errors import InputError, ModelError
-from .elevation import DEFAULT_STABILITY_MARGIN, ElevationStudy, StudyRow, elevation
+from .elevation import DEFAULT_PROCESSES, DEFAULT_STABILITY_MARGIN, elevation_study
+from .results import ElevationStudy, StudyRow
+
+if TYPE_CHECKING:
+    from ..contact.plant import PressureSurface
 
 BONE_RGBA = (0.90, 0.86, 0.78, 1.0)
 HUMERUS_ALPHA = 0.3
@@ -34,7 +39,7 @@ TUBE_RADIUS_M = (0.6e-3, 2.4e-3)
 PRESSURE_SCALE_PA = 10e6
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class PoseScene:
     """Everything drawn for one pose.
 
@@ -48,7 +53,9 @@ class PoseScene:
     study: ElevationStudy
     R_JH: np.ndarray
     p_J: np.ndarray
-    surfaces: tuple
+    surfaces: tuple[PressureSurface, ...]
+
+    __repr__ = summary_repr
 
     @property
     def row(self) -> StudyRow:
@@ -57,7 +64,7 @@ class PoseScene:
 
 def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", *, hand_load_N: float = 0.0,
                disable: Sequence[str] = (), articular=None, stability_margin: float = DEFAULT_STABILITY_MARGIN,
-               processes: int = 2) -> PoseScene:
+               processes: int = DEFAULT_PROCESSES) -> PoseScene:
     """Run the study's pipeline at one scapular-plane elevation and keep what the view needs.
 
     Parameters
@@ -66,7 +73,7 @@ def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", *, 
     elevation_rad : GH elevation in the scapular plane, rad (0..120 deg)
     method : force method (:data:`shoulder_drake.forces.METHODS`)
     hand_load_N, disable, articular, stability_margin, processes :
-        as :func:`~shoulder_drake.studies.elevation`
+        as :func:`~shoulder_drake.studies.elevation_study`
 
     Returns
     -------
@@ -74,14 +81,14 @@ def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", *, 
         With the humerus at its equilibrium translation and the contact
         surfaces there (none when the head does not touch).
     """
-    st = elevation(anatomy, [elevation_rad], method, hand_load_N=hand_load_N, disable=disable, articular=articular,
-                   stability_margin=stability_margin, processes=processes, progress=False)
+    st = elevation_study(anatomy, [elevation_rad], method, hand_load_N=hand_load_N, disable=disable,
+                         articular=articular, stability_margin=stability_margin, processes=processes)
     eq = st.equilibria[0]
     R = st.paths[0].pose.R_JH
     cp = st.contact_plant  # the study's own plant: no second build
     p = np.asarray(eq.translation_J, float) if eq.status != "no_contact" else np.zeros(3)
     cp.set_pose(R, p)
-    return PoseScene(anatomy, st, R, p, tuple(cp.pressure_surfaces()))
+    return PoseScene(anatomy=anatomy, study=st, R_JH=R, p_J=p, surfaces=tuple(cp.pressure_surfaces()))
 
 
 def tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -177,7 +184,7 @@ def show(scene: PoseScene, meshcat=None, *, port: int | None = None):
         lift = 2e-4 * a.glenoid.normal
         mc.SetTriangleColorMesh(f"/shoulder/contact/{name}", *_mesh(s.vertices_J + lift, s.triangles),
                                 np.asfortranarray(C.T))
-    R = np.asarray(st.solutions[0].joint_reaction_J, float)
+    R = np.asarray(st.solutions[0].joint_reaction_J_N, float)
     if np.linalg.norm(R) > 0:
         # The reaction on the glenoid, drawn from the head centre: 1 mm per 20 N.
         pts = np.array([scene.p_J, scene.p_J + R / 20.0 * 1e-3])

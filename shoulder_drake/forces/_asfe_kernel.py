@@ -164,3 +164,41 @@ def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops
             if F[i] >= fmax[i] * (1 - 1e-12):
                 off[i] = True
         V = M_ext + F @ m
+
+
+_CHECKED = False
+
+
+def run_one_checked(*args):
+    """:func:`run_one`, after making sure its on-disk compiled cache is usable.
+
+    numba unpickles its cache index on the first call; a truncated or
+    garbage entry raises there (``UnpicklingError``, ``EOFError``).  Such an
+    entry is deleted with a warning and the kernel recompiled, never trusted.
+    """
+    global _CHECKED
+    if not _CHECKED:
+        import pickle
+
+        try:
+            out = run_one(*args)
+        except (pickle.UnpicklingError, EOFError, ValueError, TypeError, OSError, AttributeError,
+                ImportError) as exc:
+            from .._log import get_logger
+
+            folder = getattr(getattr(run_one, "_cache", None), "_cache_path", None)
+            get_logger(__name__).warning("the compiled-kernel cache %s is damaged (%s: %s); recompiling",
+                                         folder, type(exc).__name__, exc)
+            if folder:  # empty the folder (numba keeps its path and writes the new entry there)
+                import os
+
+                for name in os.listdir(folder):
+                    if name.startswith("_asfe_kernel."):
+                        try:
+                            os.unlink(os.path.join(folder, name))
+                        except OSError:
+                            pass
+            out = run_one(*args)
+        _CHECKED = True
+        return out
+    return run_one(*args)

@@ -216,7 +216,7 @@ def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> floa
 
 def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
     """All threshold runs with the compiled kernel (same steps as :func:`_runs_numpy`)."""
-    from ._asfe_kernel import REASONS, run_one
+    from ._asfe_kernel import REASONS, run_one_checked as run_one
 
     m = np.ascontiguousarray(problem.moment_arms_m, dtype=float)
     fmax = np.ascontiguousarray(problem.fmax_N, dtype=float)

@@ -21,8 +21,19 @@ class ModelError(ShoulderDrakeError):
     """The model (meshes, muscle table, registration) cannot be built."""
 
 
+class RegistrationError(ModelError):
+    """The bones could not be registered well enough to the muscle table.
+
+    Raised by :func:`~shoulder_drake.anatomy.load_anatomy` when the fitted
+    scale is implausible or the table points lie too far from their bones
+    (limits in :mod:`shoulder_drake.anatomy.registration`); the message
+    names the worst points.  ``load_anatomy(..., allow_poor_registration=True)``
+    skips the check.
+    """
+
+
 class SolverError(ShoulderDrakeError):
     """A numerical routine failed in a way that cannot be reported as a status."""
 
 
-__all__ = ["ShoulderDrakeError", "InputError", "ModelError", "SolverError"]
+__all__ = ["ShoulderDrakeError", "InputError", "ModelError", "RegistrationError", "SolverError"]

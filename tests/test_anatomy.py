@@ -149,19 +149,41 @@ def test_loop_subdivision_analytic():
     r = np.linalg.norm(v, axis=1)
     assert len(f) == 16 * len(s.faces)
     assert r.max() <= 1.0 + 1e-12 and r.min() > 0.97  # Loop's limit surface lies inside the control mesh
-    # A flat patch with a boundary stays flat and its boundary stays in place.
-    grid = trimesh.creation.box().subdivide()
-    planar = np.c_[np.random.default_rng(0).uniform(size=(40, 2)), np.zeros(40)]
-    tri = trimesh.Trimesh(planar, trimesh.triangles.Delaunay if False else _delaunay(planar[:, :2]))
-    v2, _ = loop_subdivide(tri.vertices, tri.faces, 1)
-    assert np.allclose(v2[:, 2], 0.0)
-    del grid
 
 
-def _delaunay(p2):
+def test_loop_subdivision_is_affine_on_a_tilted_patch():
+    """Every Loop rule is an affine combination (weights sum to 1), so a planar patch stays in its plane.
+
+    The plane z = 0.3 x - 0.2 y + 0.7 does not pass through the origin: weights that did not sum
+    to one would move points off it.  The patch has a boundary, so the crease rules are exercised.
+    """
     from scipy.spatial import Delaunay
 
-    return Delaunay(p2).simplices
+    xy = np.random.default_rng(0).uniform(-1.0, 1.0, size=(40, 2))
+    V = np.c_[xy, 0.3 * xy[:, 0] - 0.2 * xy[:, 1] + 0.7]
+    F = Delaunay(xy).simplices
+    v2, f2 = loop_subdivide(V, F, 2)
+    assert len(f2) == 16 * len(F)
+    assert np.allclose(v2[:, 2], 0.3 * v2[:, 0] - 0.2 * v2[:, 1] + 0.7, atol=1e-12)
+    assert np.ptp(v2[:, 0]) > 1.0  # not collapsed to a point
+
+
+def test_loop_subdivision_rules_exactly():
+    """Two triangles sharing an edge: interior, crease and corner rules of the docstring, by hand."""
+    V = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1, 0], [1.0, -1, 0.5]])  # a, b, c, d
+    F = np.array([[0, 1, 2], [1, 0, 3]])  # edge (a, b) shared; c and d opposite it
+    v2, f2 = loop_subdivide(V, F, 1)
+    a, b, c, d = V
+    assert len(v2) == 4 + 5 and len(f2) == 8  # vertices + one point per edge
+    odd = {tuple(np.round(p, 12)) for p in v2[4:]}
+    assert tuple(np.round(0.375 * (a + b) + 0.125 * (c + d), 12)) in odd  # interior edge
+    for p, q in ((a, c), (b, c), (a, d), (b, d)):
+        assert tuple(np.round(0.5 * (p + q), 12)) in odd  # crease edges: midpoints
+    # a and b each lie on two crease edges: 3/4 v + 1/8 (p + q); c and d likewise.
+    assert np.allclose(v2[0], 0.75 * a + 0.125 * (c + d))
+    assert np.allclose(v2[1], 0.75 * b + 0.125 * (c + d))
+    assert np.allclose(v2[2], 0.75 * c + 0.125 * (a + b))
+    assert np.allclose(v2[3], 0.75 * d + 0.125 * (a + b))
 
 
 def test_loop_subdivision_tolerates_non_manifold_edges():
@@ -253,3 +275,135 @@ def test_arrays_are_read_only(anatomy):
         anatomy.muscles[0].p_J_origin[0] = 1.0
     with pytest.raises(ValueError):
         anatomy.scapula.refined_vertices[0, 0] = 1.0
+
+
+# -- registration quality gate ------------------------------------------------
+
+def _table(tmp_path, edit, name="t.csv"):
+    """The default table with ``edit(rows)`` applied, written to tmp_path."""
+    import csv
+
+    from shoulder_drake.anatomy.muscles import default_muscle_table_path
+
+    with default_muscle_table_path().open() as fh:
+        r = csv.DictReader(fh)
+        rows, cols = list(r), r.fieldnames
+    edit({row["id"]: row for row in rows})
+    p = tmp_path / name
+    with p.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    return p
+
+
+def test_default_registration_passes_the_gate(anatomy):
+    reg = anatomy.registration
+    assert reg.problems == () and reg.gate_skipped is False
+    assert anatomy.identifier == "default@e507963c038a"
+
+
+def test_misplaced_point_raises_registration_error_naming_it(tmp_path):
+    from shoulder_drake.anatomy.registration import SCAPULA_RMS_LIMIT_M
+
+    p = _table(tmp_path, lambda rows: rows["SSC2"].update(org_x="2.5"))  # plausible number, wrong place
+    with pytest.raises(sd.errors.RegistrationError) as err:
+        sd.load_anatomy(muscle_table=p)
+    assert isinstance(err.value, sd.ModelError)
+    msg = str(err.value)
+    assert "SSC2 origin on scapula" in msg and " mm" in msg and "allow_poor_registration" in msg
+    # Opting out loads it, and says so.
+    a = sd.load_anatomy(muscle_table=p, allow_poor_registration=True)
+    assert a.registration.gate_skipped is True
+    assert a.registration.scapula_rms_m > SCAPULA_RMS_LIMIT_M
+    assert any("scapula RMS" in s for s in a.registration.problems)
+    assert a.registration.worst("scapula", 1)[0].id == "SSC2"
+    with pytest.raises(sd.errors.RegistrationError):  # the opt-out is not cached for later callers
+        sd.load_anatomy(muscle_table=p)
+
+
+def test_insertion_next_to_origin_fails_the_humerus_gate(tmp_path):
+    def edit(rows):
+        r = rows["SSC2"]  # 0.002 humerus lengths (0.6 mm) from its origin: readable, but far off the humerus
+        r["ins_x"], r["ins_y"], r["ins_z"] = str(float(r["org_x"]) + 0.002), r["org_y"], r["org_z"]
+
+    with pytest.raises(sd.errors.RegistrationError, match=r"humerus RMS .* mm exceeds .*SSC2 insertion on humerus"):
+        sd.load_anatomy(muscle_table=_table(tmp_path, edit))
+
+
+def test_table_in_other_units_fails_on_scale(tmp_path):
+    def edit(rows):
+        for r in rows.values():
+            for c in ("ins_x", "ins_y", "ins_z", "org_x", "org_y", "org_z"):
+                r[c] = str(3.0 * float(r[c]))  # as if normalised by a third of the humerus
+
+    with pytest.raises(sd.errors.RegistrationError, match=r"scale 0\.3.* outside the plausible range \[0\.5, 2\]"):
+        sd.load_anatomy(muscle_table=_table(tmp_path, edit))
+
+
+def test_gate_limits_analytically():
+    from shoulder_drake.anatomy.registration import (
+        HUMERUS_RMS_LIMIT_M, SCALE_RANGE, SCAPULA_RMS_LIMIT_M, PointResidual, registration_problems,
+    )
+
+    res = (PointResidual(id="A", kind="insertion", body="humerus", distance_m=0.004),
+           PointResidual(id="B", kind="origin", body="scapula", distance_m=0.02))
+    ok = registration_problems(1.0, HUMERUS_RMS_LIMIT_M, SCAPULA_RMS_LIMIT_M, res)
+    assert ok == ()  # on the limits: accepted
+    for scale in (-0.0, 0.0, -1.0, SCALE_RANGE[0] * 0.99, SCALE_RANGE[1] * 1.01, float("nan")):
+        (msg,) = registration_problems(scale, 0.0, 0.0, res)
+        assert "scale" in msg and "B origin on scapula 20.0 mm" in msg
+    (msg,) = registration_problems(1.0, HUMERUS_RMS_LIMIT_M * 1.001, 0.0, res)
+    assert msg.startswith("humerus RMS 3.00 mm") and "A insertion on humerus 4.0 mm" in msg and "B " not in msg
+    assert len(registration_problems(1.0, float("nan"), 2 * SCAPULA_RMS_LIMIT_M, res)) == 2
+
+
+def test_allow_poor_registration_must_be_a_bool():
+    with pytest.raises(sd.InputError, match="allow_poor_registration.*'yes'"):
+        sd.load_anatomy(allow_poor_registration="yes")
+
+
+# -- unreadable meshes --------------------------------------------------------
+
+@pytest.mark.parametrize("content", [b"", bytes(np.random.default_rng(3).integers(0, 256, 97, dtype=np.uint8)),
+                                     b"\x00" * 200, b"hello, not a mesh\n"])
+def test_garbage_mesh_is_not_readable(tmp_path, monkeypatch, content):
+    import sys
+
+    # The reader must not depend on trimesh's optional encoding guesser.
+    monkeypatch.setitem(sys.modules, "charset_normalizer", None)
+    p = tmp_path / "junk.stl"
+    p.write_bytes(content)
+    with pytest.raises(sd.InputError, match=r"humerus_mesh file '.*junk\.stl' is not a readable mesh"):
+        sd.load_anatomy(humerus_mesh=p)
+
+
+def test_ascii_stl_is_read(tmp_path):
+    from shoulder_drake.anatomy.bones import load_mesh
+
+    p = tmp_path / "ascii.stl"
+    p.write_bytes(trimesh.creation.icosphere(1, radius=0.02).export(file_type="stl_ascii").encode())
+    assert len(load_mesh(p, "scapula_mesh").faces) == 80
+
+
+# -- printing results ---------------------------------------------------------
+
+def test_result_reprs_are_summaries(anatomy):
+    from shoulder_drake.anatomy.registration import fit_sphere
+
+    d = np.random.default_rng(0).normal(size=(50, 3))
+    objects = [anatomy, anatomy.registration, anatomy.registration.residuals[0], anatomy.glenoid,
+               anatomy.muscles[0], anatomy.humerus, anatomy.scapula.exclusions[0], fit_sphere(d)]
+    for obj in objects:
+        r = repr(obj)
+        assert r.startswith(type(obj).__name__ + "(") and "\n" not in r and len(r) < 1500, r[:200]
+    assert "residuals=<44 × PointResidual>" in repr(anatomy.registration)
+    assert "muscles=<27 × MuscleSegment>" in repr(anatomy)
+
+
+def test_results_are_frozen(anatomy):
+    import dataclasses
+
+    for obj in (anatomy, anatomy.registration, anatomy.glenoid, anatomy.muscles[0]):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            obj.identifier = "x"  # type: ignore[misc]

@@ -4,16 +4,38 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 import shoulder_drake as sd
-from shoulder_drake.anatomy.frames import AXIAL_RANGE, ELEVATION_RANGE, PLANE_RANGE
-
-poses = st.builds(
-    sd.Pose,
-    st.floats(*PLANE_RANGE), st.floats(*ELEVATION_RANGE), st.floats(*AXIAL_RANGE),
+from shoulder_drake.anatomy.frames import (
+    AXIAL_COUPLING_ELEVATION, AXIAL_RANGE, ELEVATION_RANGE, PLANE_RANGE, rot_y, rot_z,
 )
+
+angles = st.tuples(st.floats(*PLANE_RANGE), st.floats(*ELEVATION_RANGE), st.floats(*AXIAL_RANGE))
+
+
+def _pose_or_none(a: float, b: float, g: float):
+    try:
+        return sd.Pose(a, b, g)
+    except sd.InputError:
+        return None
+
+
+# Supported poses only (a few near rest are refused by the plane/axial coupling).
+poses = angles.map(lambda t: _pose_or_none(*t)).filter(lambda p: p is not None)
+
+
+def _twist_from_rest(R: np.ndarray) -> float:
+    """Turn about the long axis in the swing-twist split R = swing @ Rz(twist), rad in (-pi, pi].
+
+    Computed from the matrix alone (the swing is the shortest turn taking Z to R Z), as an
+    independent check on the angle arithmetic of Pose.
+    """
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    t = 2.0 * np.arctan2(z, w)
+    return float((t + np.pi) % (2 * np.pi) - np.pi)
 
 
 def test_rest_shaft_points_down():
@@ -71,6 +93,7 @@ def _angular_velocity(f, t, h=1e-6):
 @settings(max_examples=40, deadline=None)
 def test_axes_are_the_rotation_axes(a, b, g):
     """Increasing elevation rotates about e_elev; increasing axial rotation about e_axial."""
+    assume(all(_pose_or_none(a, t, u) is not None for t in (b - 1e-6, b + 1e-6) for u in (g - 1e-6, g + 1e-6)))
     ax = sd.Pose(a, b, g).motion_axes
     w_b = _angular_velocity(lambda t: sd.Pose(a, t, g).R_JH, b)
     w_g = _angular_velocity(lambda t: sd.Pose(a, b, t).R_JH, g)
@@ -105,6 +128,69 @@ def test_bad_pose_raises_naming_argument(bad):
 def test_degrees_by_mistake_mentions_radians():
     with pytest.raises(sd.InputError, match="rad"):
         sd.Pose(0.0, 90.0, 0.0)
+
+
+# -- plane and axial rotation near rest -----------------------------------------
+
+def test_plane_180_at_rest_is_an_axial_rotation_and_is_refused():
+    # At zero elevation R_JH = Rz(plane + axial): (pi, 0, 0) turns the humerus 180 deg about its axis.
+    assert np.allclose(sd.Pose(0.0, 0.0, np.pi / 2).R_JH, sd.Pose(np.pi / 2, 0.0, 0.0).R_JH)
+    with pytest.raises(sd.InputError, match="axial_rotation.*3.1416 rad") as err:
+        sd.Pose(np.pi, 0.0, 0.0)
+    msg = str(err.value)
+    assert "plane_of_elevation" in msg and "deg" not in msg and "\n" not in msg  # radians only, one line
+    with pytest.raises(sd.InputError, match="effective axial rotation"):
+        sd.Pose(np.pi / 2, 0.0, 0.1)
+    with pytest.raises(sd.InputError, match="effective axial rotation"):
+        sd.Pose(-np.pi / 2, 0.0, -0.1)
+    with pytest.raises(sd.InputError, match="effective axial rotation"):  # still coupled a little above rest
+        sd.Pose(np.pi, 0.5 * AXIAL_COUPLING_ELEVATION, 0.2)
+
+
+def test_effective_axial_rotation_values():
+    assert sd.Pose(np.pi / 2, 0.0, 0.0).effective_axial_rotation == pytest.approx(np.pi / 2)  # on the limit: kept
+    assert sd.Pose(1.0, 0.0, -0.5).effective_axial_rotation == pytest.approx(0.5)
+    assert sd.Pose(1.0, 0.5 * AXIAL_COUPLING_ELEVATION, -0.5).effective_axial_rotation == pytest.approx(0.0)
+    assert sd.Pose(np.pi, AXIAL_COUPLING_ELEVATION, 0.3).effective_axial_rotation == pytest.approx(0.3)
+    assert sd.Pose.from_degrees(180, 10, 90).effective_axial_rotation == pytest.approx(np.pi / 2)
+
+
+@given(angles)
+@settings(max_examples=150, deadline=None)
+def test_accepted_poses_respect_the_axial_limit(t):
+    a, b, g = t
+    pose = _pose_or_none(a, b, g)
+    w = max(0.0, 1.0 - b / AXIAL_COUPLING_ELEVATION)
+    expected_ok = abs(g + w * a) <= np.pi / 2 + 1e-12
+    assert (pose is not None) == expected_ok
+    if pose is None:
+        return
+    assert AXIAL_RANGE[0] - 1e-12 <= pose.effective_axial_rotation <= AXIAL_RANGE[1] + 1e-12
+    # From the matrix alone: near rest, no supported pose hides a large twist of the humerus.
+    # |twist| <= |a + g| <= pi/2 + (1 - w) |a|, exact at rest.
+    assert abs(_twist_from_rest(pose.R_JH)) <= np.pi / 2 + np.pi * (1.0 - w) + 1e-9
+
+
+@given(st.floats(*PLANE_RANGE), st.floats(*AXIAL_RANGE))
+@settings(max_examples=80, deadline=None)
+def test_at_rest_acceptance_is_the_true_twist(a, g):
+    """At zero elevation a pose is supported exactly when the humerus turns at most 90 deg about its axis."""
+    twist = _twist_from_rest(rot_z(a) @ rot_y(-0.0) @ rot_z(g))  # the ISB sequence at zero elevation
+    assume(abs(abs(twist) - np.pi / 2) > 1e-9)  # away from the limit itself
+    pose = _pose_or_none(a, 0.0, g)
+    assert (pose is not None) == (abs(twist) < np.pi / 2)
+
+
+@given(st.floats(*PLANE_RANGE), st.floats(AXIAL_COUPLING_ELEVATION, ELEVATION_RANGE[1]), st.floats(*AXIAL_RANGE))
+@settings(max_examples=60, deadline=None)
+def test_independent_ranges_from_10_degrees_up(a, b, g):
+    assert _pose_or_none(a, b, g) is not None
+
+
+@given(st.floats(*ELEVATION_RANGE), st.floats(*AXIAL_RANGE))
+@settings(max_examples=60, deadline=None)
+def test_scapular_plane_poses_stay_supported(b, g):
+    assert sd.Pose(0.0, b, g).effective_axial_rotation == g
 
 
 def test_rhythm_rotates_gravity():

@@ -1,17 +1,20 @@
 """Bone meshes: loading, validation, refinement and inside/outside queries.
 
 The source meshes are coarse (the default humerus has 309 vertices) and not
-watertight.  For wrapping they are refined by two Loop subdivisions (:func:`loop_subdivide`; edges that are
-not shared by exactly two faces are creases) (the
-prototype found two converged: <= 0.2 mm rms change after a third) and
-inside/outside is decided by the generalised winding number (libigl's fast
-winding number), which stays reliable on meshes with holes where ray
-parity tests fail.  Mesh "repair" is deliberately not used: it moved
-vertices by up to 12 mm on these meshes.
+watertight.  For wrapping they are refined by two Loop subdivisions
+(:func:`loop_subdivide`; edges not shared by exactly two faces are
+creases); the prototype found two converged (<= 0.2 mm rms change after a
+third).  Inside/outside is decided by the generalised winding number
+(libigl's fast winding number), which stays reliable on meshes with holes
+where ray parity tests fail.  Mesh "repair" is deliberately not used: it
+moved vertices by up to 12 mm on these meshes.
 
-Regions (acromion, coracoid) are labels on the refined faces; a point whose
-nearest refined face lies in an excluded region is never "inside" the
-wrapping surface (the thesis let muscles pass through these two processes).
+The acromion and coracoid are excluded volumes
+(:class:`~.regions.HalfSpaceRegion`, built from the glenoid frame in
+:mod:`.glenoid`): the thesis let muscles pass through these two processes.
+A point inside one is never "inside" the wrapping surface, whose signed
+distance is the CSG difference bone minus the volumes.  The refined faces
+inside them carry region labels (``face_region``) for display and tests.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 import trimesh
 
 from .._checks import finite_array, readonly
+from .._repr import summary_repr
 from ..errors import InputError
 
 #: Face region codes on a refined mesh.
@@ -126,18 +130,28 @@ def load_mesh(path: str | Path, argument: str = "mesh") -> trimesh.Trimesh:
     Raises
     ------
     InputError
-        If the file is missing or unreadable, or the mesh is degenerate:
+        If the file is missing or not a readable mesh (empty, an STL whose
+        bytes are neither binary nor ASCII STL, no triangles), or the mesh is degenerate:
         fewer than 4 faces, non-finite vertices, zero area, or a size that
         is not bone-like in metres (bounding box diagonal outside 1 cm - 2 m).
     """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{argument} file does not exist: {str(p)!r}.")
+    unreadable = f"{argument} file {str(p)!r} is not a readable mesh"
+    if p.stat().st_size == 0:
+        raise InputError(f"{unreadable}: the file is empty.")
+    if p.suffix.lower() == ".stl":
+        problem = _stl_problem(p)
+        if problem:
+            raise InputError(f"{unreadable}: {problem}.")
     try:
         mesh = trimesh.load(p, force="mesh", process=True)
     except Exception as exc:  # trimesh raises many types on bad files
-        raise InputError(f"{argument} file {str(p)!r} is not a readable mesh: {exc}.") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) < 4:
+        raise InputError(f"{unreadable}: {type(exc).__name__}: {exc}.") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(getattr(mesh, "faces", [])) == 0:
+        raise InputError(f"{unreadable}: no triangles found.")
+    if len(mesh.faces) < 4:
         n = len(getattr(mesh, "faces", []))
         raise InputError(f"{argument} {str(p)!r} is degenerate: it has {n} faces, at least 4 are needed.")
     if not np.all(np.isfinite(mesh.vertices)):
@@ -153,7 +167,31 @@ def load_mesh(path: str | Path, argument: str = "mesh") -> trimesh.Trimesh:
     return mesh
 
 
-@dataclass(frozen=True, eq=False)
+def _stl_problem(p: Path) -> str:
+    """Why a file is not an STL (empty string if it looks like one).
+
+    Checked here rather than left to trimesh: on bytes that are neither
+    binary nor ASCII STL it guesses a text encoding (needing the optional
+    ``charset_normalizer``) and may return an empty mesh or an obscure error.
+    """
+    with p.open("rb") as fh:
+        head = fh.read(84)
+    size = p.stat().st_size
+    # Binary STL: 80-byte header, uint32 triangle count, 50 bytes per triangle.
+    if len(head) == 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little"):
+        return ""
+    text = p.read_bytes()
+    try:
+        body = text.decode("ascii")
+    except UnicodeDecodeError:
+        return (f"neither a binary STL ({size} bytes, which does not match the triangle count in the header) "
+                "nor an ASCII STL (non-ASCII bytes)")
+    if not body.lstrip().lower().startswith("solid") or "facet" not in body.lower():
+        return "an ASCII file that is not an STL (no 'solid ... facet' records)"
+    return ""
+
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class BoneMesh:
     """A bone in its body frame, raw and refined, with wrapping regions.
 
@@ -185,22 +223,27 @@ class BoneMesh:
     sha256: str
     exclusions: tuple = ()
 
+    __repr__ = summary_repr
+
     @classmethod
     def build(cls, name: str, vertices: np.ndarray, faces: np.ndarray, source: str, sha256: str,
               subdivisions: int = DEFAULT_SUBDIVISIONS) -> "BoneMesh":
         """Refine a registered mesh; regions start all-wrapping."""
         v, f = np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64)
         rv, rf = loop_subdivide(v, f, int(subdivisions))
-        return cls(name, readonly(v), readonly(f, np.int64), readonly(rv),
-                   readonly(rf, np.int64), readonly(np.zeros(len(rf)), np.int8), source, sha256)
+        return cls(name=name, vertices=readonly(v), faces=readonly(f, np.int64), refined_vertices=readonly(rv),
+                   refined_faces=readonly(rf, np.int64), face_region=readonly(np.zeros(len(rf)), np.int8),
+                   source=source, sha256=sha256)
 
     def with_regions(self, face_region: np.ndarray, exclusions: tuple = ()) -> "BoneMesh":
         """Copy with face region codes (F,) int and the excluded volumes they came from."""
         r = np.asarray(face_region, dtype=np.int8)
         if r.shape != (len(self.refined_faces),):
             raise InputError(f"face_region must have shape ({len(self.refined_faces)},), given {r.shape}.")
-        return BoneMesh(self.name, self.vertices, self.faces, self.refined_vertices, self.refined_faces,
-                        readonly(r, np.int8), self.source, self.sha256, tuple(exclusions))
+        return BoneMesh(name=self.name, vertices=self.vertices, faces=self.faces,
+                        refined_vertices=self.refined_vertices, refined_faces=self.refined_faces,
+                        face_region=readonly(r, np.int8), source=self.source, sha256=self.sha256,
+                        exclusions=tuple(exclusions))
 
     # -- queries -----------------------------------------------------------
     @property

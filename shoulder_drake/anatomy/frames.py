@@ -34,6 +34,13 @@ PLANE_RANGE = (-np.pi / 2, np.pi)
 ELEVATION_RANGE = (0.0, np.pi)
 AXIAL_RANGE = (-np.pi / 2, np.pi / 2)
 
+#: Elevation (rad, 10 deg) below which the plane of elevation counts towards
+#: the axial rotation limit (see :attr:`Pose.effective_axial_rotation`).
+AXIAL_COUPLING_ELEVATION = np.radians(10.0)
+
+# Slack on every range test, so that values computed from degrees land inside.
+_TOL = 1e-12
+
 
 def rot_x(angle: float) -> np.ndarray:
     """Rotation matrix (3, 3) about +X by ``angle`` rad."""
@@ -96,6 +103,31 @@ class Pose:
     elevation : float, rad, in [0, pi]
     axial_rotation : float, rad, in [-pi/2, pi/2]; + = internal rotation
 
+    Notes
+    -----
+    Supported poses.  Besides the three ranges above, the *effective axial
+    rotation* (:attr:`effective_axial_rotation`) must lie in
+    :data:`AXIAL_RANGE`::
+
+        axial + w * plane,   w = max(0, 1 - elevation / AXIAL_COUPLING_ELEVATION)
+
+    Why: at zero elevation the ISB sequence degenerates,
+    ``R_JH = Rz(plane + axial)``, so the plane angle is itself a turn of
+    the humerus about its long axis; ``(pi, 0, 0)`` is a 180 deg axial
+    rotation that the axial range alone would let through.  Within a few
+    degrees of rest the same holds nearly (the humerus is twisted by
+    ``plane + axial`` relative to the rest pose, whatever ISB calls its
+    axial angle).  The weight w makes that constraint exact at rest and
+    fades it out linearly up to :data:`AXIAL_COUPLING_ELEVATION` (10 deg),
+    above which the three ranges are independent, as before.  So the set of
+    supported orientations has no gap: no pose close to rest hides a large
+    twist.  Every pose with plane 0, and every pose at 10 deg elevation or
+    more that lies in the three ranges, is supported.
+
+    At elevation pi (arm overhead) the sequence degenerates too
+    (``R_JH = Rz(plane - axial) Ry(-pi)``), but there the long axis points
+    the other way and no rest reference exists; no extra rule applies.
+
     Examples
     --------
     >>> import numpy as np
@@ -114,15 +146,37 @@ class Pose:
             ("axial_rotation", AXIAL_RANGE),
         ):
             v = finite_scalar(f"Pose.{name} (rad)", getattr(self, name))
-            # Reject out-of-range poses with the range in degrees too: users
-            # passing degrees by mistake are the common case.
-            if not rng[0] - 1e-12 <= v <= rng[1] + 1e-12:
+            # Users passing degrees by mistake are the common case: say "radians".
+            if not rng[0] - _TOL <= v <= rng[1] + _TOL:
                 raise InputError(
-                    f"Pose.{name} must lie in [{rng[0]:.4f}, {rng[1]:.4f}] rad "
-                    f"([{np.degrees(rng[0]):g}, {np.degrees(rng[1]):g}] deg), given {v!r} rad. "
+                    f"Pose.{name} must lie in [{rng[0]:.4f}, {rng[1]:.4f}] rad, given {v!r} rad. "
                     "Angles are in radians at the Python API."
                 )
             object.__setattr__(self, name, v)
+        eff = self.effective_axial_rotation
+        lo, hi = AXIAL_RANGE
+        if not lo - _TOL <= eff <= hi + _TOL:
+            raise InputError(
+                f"Pose.axial_rotation: the effective axial rotation {eff:.4f} rad (axial_rotation "
+                f"{self.axial_rotation:.4f} + {self._coupling:.4f} x plane_of_elevation {self.plane_of_elevation:.4f}"
+                f" rad at elevation {self.elevation:.4f} rad) must lie in [{lo:.4f}, {hi:.4f}] rad: below "
+                f"{AXIAL_COUPLING_ELEVATION:.4f} rad elevation the plane of elevation also turns the humerus about "
+                "its long axis (at rest it is one with the axial rotation). Angles are in radians at the Python API."
+            )
+
+    @property
+    def _coupling(self) -> float:
+        return max(0.0, 1.0 - self.elevation / AXIAL_COUPLING_ELEVATION)
+
+    @property
+    def effective_axial_rotation(self) -> float:
+        """``axial + w * plane``, rad: the axial rotation the limit applies to (class Notes).
+
+        At zero elevation (w = 1) this is the true turn of the humerus about
+        its long axis from rest; at 10 deg elevation or more (w = 0) it is
+        the ISB axial rotation.
+        """
+        return self.axial_rotation + self._coupling * self.plane_of_elevation
 
     @classmethod
     def from_degrees(cls, plane_of_elevation: float = 0.0, elevation: float = 0.0,
@@ -199,5 +253,5 @@ def thorax_to_joint(v_T: np.ndarray, elevation: float, ratio: float = 0.5) -> np
 
 __all__ = [
     "Pose", "MotionAxes", "rot_x", "rot_y", "rot_z", "rhythm_rotation", "thorax_to_joint",
-    "PLANE_RANGE", "ELEVATION_RANGE", "AXIAL_RANGE",
+    "PLANE_RANGE", "ELEVATION_RANGE", "AXIAL_RANGE", "AXIAL_COUPLING_ELEVATION",
 ]

@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .._checks import readonly
+from .._repr import summary_repr
 from ..errors import InputError, ModelError
 from .bones import REGION_ACROMION, REGION_CORACOID, REGION_WRAP, BoneMesh
 from .regions import HalfSpaceRegion
@@ -47,7 +48,7 @@ DIRECTION_NAMES = ("superior", "antero-superior", "anterior", "antero-inferior",
 GLENOID_CARTILAGE_CLEARANCE_M = 1.3e-3
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Glenoid:
     """Glenoid frame G and outline, all in J (m).
 
@@ -78,6 +79,8 @@ class Glenoid:
     mesh_offset_m: float
     clearance_m: float
     face_mask: np.ndarray
+
+    __repr__ = summary_repr
 
     @property
     def R_JG(self) -> np.ndarray:
@@ -216,7 +219,7 @@ def excluded_regions(glenoid: Glenoid) -> tuple[HalfSpaceRegion, HalfSpaceRegion
         # Each row (k, t) means k . (p - c) >= t, i.e. (-k) . p <= -t - k . c.
         N = np.array([-k for k, _ in rows])
         d = np.array([-(t + float(k @ c)) for k, t in rows])
-        return HalfSpaceRegion(name, readonly(N), readonly(d))
+        return HalfSpaceRegion(name=name, normals=readonly(N), offsets=readonly(d))
 
     acromion = region("acromion", [(s, h / 2 + 0.004), (n, -0.012), (-a, 0.005)])
     coracoid = region("coracoid", [(a, 0.006), (s, 0.0), (n, -0.045)])

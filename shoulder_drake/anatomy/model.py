@@ -2,26 +2,30 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
-from .._checks import finite_array, readonly
-from ..errors import InputError
+from .._checks import finite_array, id_list, readonly
+from .._log import get_logger
+from .._repr import summary_repr
+from ..errors import InputError, RegistrationError
 from ..resources import find_resource
 from .bones import BoneMesh, file_sha256, load_mesh
 from .glenoid import Glenoid, detect_glenoid, label_scapula_regions
 from .muscles import SPECIFIC_TENSION_PA, MuscleSegment, read_muscle_table, default_muscle_table_path
 from .registration import (
     DEFAULT_SCAPULA_JOINT_CENTER, R_J_OPENSIM, PointResidual, Registration, epicondyle_midpoint,
-    fit_humeral_head, fit_rotations,
+    fit_humeral_head, fit_rotations, registration_problems,
 )
 
+_log = get_logger(__name__)
 
-@dataclass(frozen=True, eq=False)
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Anatomy:
     """A complete shoulder model in the joint frame J (SI units).
 
@@ -51,6 +55,8 @@ class Anatomy:
     muscles: tuple[MuscleSegment, ...]
     registration: Registration
 
+    __repr__ = summary_repr
+
     @property
     def muscle_ids(self) -> tuple[str, ...]:
         return tuple(m.id for m in self.muscles)
@@ -63,10 +69,11 @@ class Anatomy:
         raise InputError(f"unknown muscle id {muscle_id!r}; known ids are {list(self.muscle_ids)}.")
 
     def select(self, muscle_ids) -> tuple[MuscleSegment, ...]:
-        """Segments for an iterable of ids (or a comma-separated string), in the given order."""
-        if isinstance(muscle_ids, str):
-            muscle_ids = [s.strip() for s in muscle_ids.split(",") if s.strip()]
-        ids = list(muscle_ids)
+        """Segments for an iterable of ids (or a comma-separated string), in the given order.
+
+        Blanks are ignored and a repeated id is returned once.
+        """
+        ids = id_list("muscle_ids", muscle_ids)
         if not ids:
             raise InputError("muscle_ids must name at least one segment, given an empty selection.")
         return tuple(self.muscle(i) for i in ids)
@@ -97,6 +104,7 @@ def load_anatomy(
     R_J_mesh: np.ndarray | None = None,
     scapula_joint_center: np.ndarray | None = None,
     name: str | None = None,
+    allow_poor_registration: bool = False,
 ) -> Anatomy:
     """Load the default anatomy or a subject-specific one.
 
@@ -117,12 +125,30 @@ def load_anatomy(
         the source model's value; required in spirit for user meshes).
     name : str, optional
         Label for the identifier (default ``default`` or ``custom``).
+    allow_poor_registration : bool
+        Skip the registration quality gate (scale in
+        :data:`~.registration.SCALE_RANGE`, RMS distances within
+        :data:`~.registration.HUMERUS_RMS_LIMIT_M` and
+        :data:`~.registration.SCAPULA_RMS_LIMIT_M`).  The result records it
+        in ``registration.gate_skipped``; the problems found stay in
+        ``registration.problems`` and are logged as a warning.
 
     Returns
     -------
     Anatomy
         Cached per argument set: repeated calls return the same object.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable files, a bad muscle table, bad axes or centre.
+    RegistrationError
+        The bones do not fit the table (see ``allow_poor_registration``);
+        the message names the worst points.
     """
+    if not isinstance(allow_poor_registration, (bool, np.bool_)):
+        raise InputError(f"allow_poor_registration must be True or False, given {allow_poor_registration!r}.")
+    allow = bool(allow_poor_registration)
     h_path = Path(humerus_mesh) if humerus_mesh is not None else default_mesh_path("humerus")
     s_path = Path(scapula_mesh) if scapula_mesh is not None else default_mesh_path("scapula")
     t_path = Path(muscle_table) if muscle_table is not None else default_muscle_table_path()
@@ -138,10 +164,22 @@ def load_anatomy(
     label = name or ("default" if is_default and R_J_mesh is None and scapula_joint_center is None
                      else "custom")
     hashes = (file_sha256(h_path), file_sha256(s_path), file_sha256(t_path))
-    key = (hashes, R.tobytes(), np.asarray(c_s).tobytes(), label)
+    key = (hashes, R.tobytes(), np.asarray(c_s).tobytes(), label, allow)
     if key in _CACHE:
         return _CACHE[key]
     anatomy = _build(h_path, s_path, t_path, R, np.asarray(c_s, float), hashes, label)
+    problems = anatomy.registration.problems
+    if problems and not allow:
+        raise RegistrationError(
+            f"poor registration of the bones to muscle_table {str(t_path)!r}: " + "; ".join(problems)
+            + ". Check the table's units (normalised by humerus length), axes (J) and rows, the meshes' "
+            "R_J_mesh and scapula_joint_center; pass allow_poor_registration=True to use it anyway.")
+    if allow:
+        if problems:
+            _log.warning("anatomy %s: registration quality gate skipped: %s", anatomy.identifier,
+                         "; ".join(problems))
+        anatomy = dataclasses.replace(
+            anatomy, registration=dataclasses.replace(anatomy.registration, gate_skipped=True))
     _CACHE[key] = anatomy
     return anatomy
 
@@ -204,25 +242,21 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
         for k, r in enumerate(rows)
     )
     n_h = len(on_h)
-    residuals = tuple(PointResidual(r.id, "insertion", "humerus", float(dist[k])) for k, r in enumerate(on_h)) + \
-        tuple(PointResidual(r.id, "origin", "scapula", float(dist[n_h + k])) for k, r in enumerate(on_s))
+    residuals = tuple(PointResidual(id=r.id, kind="insertion", body="humerus", distance_m=float(dist[k]))
+                      for k, r in enumerate(on_h)) + \
+        tuple(PointResidual(id=r.id, kind="origin", body="scapula", distance_m=float(dist[n_h + k]))
+              for k, r in enumerate(on_s))
+    h_rms = float(np.sqrt(np.mean(dist[:n_h] ** 2))) if n_h else 0.0
+    s_rms = float(np.sqrt(np.mean(dist[n_h:] ** 2))) if len(on_s) else 0.0
     registration = Registration(
         scale=scale, humerus_length_m=humerus_length, R_JH_mesh=readonly(R_h @ R), R_J_scapula_mesh=readonly(R_s @ R),
         p_mesh_head_center=readonly(head.center @ R), p_scapula_mesh_joint_center=readonly(c_s),
-        humerus_rms_m=float(np.sqrt(np.mean(dist[:n_h] ** 2))) if n_h else 0.0,
-        scapula_rms_m=float(np.sqrt(np.mean(dist[n_h:] ** 2))) if len(on_s) else 0.0,
-        humerus_axis_tilt_rad=tilt, residuals=residuals)
+        humerus_rms_m=h_rms, scapula_rms_m=s_rms, humerus_axis_tilt_rad=tilt, residuals=residuals,
+        problems=registration_problems(scale, h_rms, s_rms, residuals))
     digest = hashlib.sha256("".join(hashes).encode() + R.tobytes() + c_s.tobytes()).hexdigest()[:12]
     return Anatomy(
         identifier=f"{label}@{digest}", humerus=humerus, scapula=scapula, head_center_m=readonly(np.zeros(3)),
         head_radius_m=head.radius, glenoid=glenoid, muscles=muscles, registration=registration)
 
 
-def mesh_in_frame(bone: BoneMesh, refined: bool = True) -> trimesh.Trimesh:
-    """A trimesh of a bone in its body frame (refined by default)."""
-    if refined:
-        return bone.trimesh
-    return trimesh.Trimesh(bone.vertices, bone.faces, process=False)
-
-
-__all__ = ["Anatomy", "load_anatomy", "default_mesh_path", "mesh_in_frame"]
+__all__ = ["Anatomy", "load_anatomy", "default_mesh_path"]

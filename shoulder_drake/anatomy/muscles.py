@@ -4,6 +4,13 @@ The default table is the thesis's Tables 3 and 4 (``data/muscle_segments.csv``,
 source in ``data/README.md``).  Attachment coordinates in the table are in
 frame J at rest, normalised by humerus length; :func:`read_muscle_table`
 returns them as read and the anatomy loader scales them to metres.
+
+The reader refuses, with one line naming the row id, column and value:
+a file that is not UTF-8 CSV, missing columns, empty or duplicate ids,
+non-numeric or non-finite numbers, non-positive PCSA, unknown bodies or
+groups, a zero initial direction, a coordinate beyond
+:data:`COORDINATE_BOUND` humerus lengths from the joint centre, and an
+insertion within :data:`MIN_ATTACHMENT_SEPARATION` of its origin.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._repr import summary_repr
 from ..errors import InputError
 
 #: Specific tension used by the thesis (Fmax = k * PCSA), N/m^2 (0.8 N/mm^2).
@@ -32,8 +40,18 @@ REQUIRED_COLUMNS = (
 BODIES = ("humerus", "forearm", "scapula", "clavicle", "thorax")
 GROUPS = ("rotator_cuff", "deltoid", "other")
 
+#: Largest accepted |coordinate| of an attachment, in humerus lengths.  The
+#: farthest default point (the triceps insertion on the ulna) is 0.92; a
+#: shoulder muscle attaching three humerus lengths (~1 m) from the joint
+#: is a typo or a table in millimetres.
+COORDINATE_BOUND = 3.0
 
-@dataclass(frozen=True)
+#: Smallest accepted insertion-origin distance, in humerus lengths (~0.3 mm):
+#: a segment of zero length has no line of action.
+MIN_ATTACHMENT_SEPARATION = 1e-3
+
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class MuscleRow:
     """One row of a muscle table as read (normalised coordinates)."""
 
@@ -49,8 +67,10 @@ class MuscleRow:
     initial_direction: np.ndarray  # (3,) unit
     table4_label: str = ""
 
+    __repr__ = summary_repr
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class MuscleSegment:
     """A muscle segment of the model, in SI units.
 
@@ -94,6 +114,8 @@ class MuscleSegment:
     initial_direction: np.ndarray
     table4_label: str = field(default="")
 
+    __repr__ = summary_repr
+
     @property
     def is_rotator_cuff(self) -> bool:
         return self.group == "rotator_cuff"
@@ -116,13 +138,34 @@ def _body(raw: str, where: str) -> str:
     return token
 
 
+def _read_rows(p: Path) -> list[dict]:
+    """The rows of a CSV as dicts; InputError for unreadable text or missing columns."""
+    try:
+        # utf-8-sig: spreadsheet programs often prepend a byte-order mark.
+        with p.open(newline="", encoding="utf-8-sig") as fh:
+            reader = csv.DictReader(fh)
+            columns = reader.fieldnames or []
+            missing = [c for c in REQUIRED_COLUMNS if c not in columns]
+            if missing:
+                raise InputError(
+                    f"muscle_table {str(p)!r} lacks columns {missing}; required columns are "
+                    f"{list(REQUIRED_COLUMNS)}, found {columns}."
+                )
+            return list(reader)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"muscle_table {str(p)!r} is not a UTF-8 CSV (undecodable byte at offset "
+                         f"{exc.start}); save it as UTF-8.") from None
+    except csv.Error as exc:
+        raise InputError(f"muscle_table {str(p)!r} is not a readable CSV: {exc}.") from None
+
+
 def read_muscle_table(path: str | Path | None = None) -> tuple[MuscleRow, ...]:
     """Read and validate a muscle table in the schema of the default CSV.
 
     Parameters
     ----------
     path : str or Path, optional
-        CSV file; default the packaged thesis table.
+        CSV file (UTF-8); default the packaged thesis table.
 
     Returns
     -------
@@ -131,71 +174,87 @@ def read_muscle_table(path: str | Path | None = None) -> tuple[MuscleRow, ...]:
     Raises
     ------
     InputError
-        Missing file or columns, duplicate ids, non-finite or non-positive
-        numbers, unknown bodies or groups, zero initial direction.
+        Any of the problems listed in the module docstring; the message
+        names the file line, row id, column and value.
     """
     p = Path(path) if path is not None else default_muscle_table_path()
     if not p.is_file():
         raise InputError(f"muscle_table file does not exist: {str(p)!r}.")
-    with p.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        columns = reader.fieldnames or []
-        missing = [c for c in REQUIRED_COLUMNS if c not in columns]
-        if missing:
-            raise InputError(
-                f"muscle_table {str(p)!r} lacks columns {missing}; required columns are "
-                f"{list(REQUIRED_COLUMNS)}, found {columns}."
-            )
-        rows = list(reader)
+    rows = _read_rows(p)
     if not rows:
         raise InputError(f"muscle_table {str(p)!r} has no rows.")
     out: list[MuscleRow] = []
     seen: set[str] = set()
     for k, r in enumerate(rows, start=2):
-        where = f"muscle_table {p.name} line {k}"
-        mid = (r["id"] or "").strip()
-        if not mid:
-            raise InputError(f"{where}: empty id.")
-        if mid in seen:
-            raise InputError(f"{where}: duplicate id {mid!r}.")
-        seen.add(mid)
-
-        def num(col: str) -> float:
-            try:
-                v = float(r[col])
-            except (TypeError, ValueError):
-                raise InputError(f"{where} ({mid}): column {col} must be a number, given {r[col]!r}.") from None
-            if not np.isfinite(v):
-                raise InputError(f"{where} ({mid}): column {col} must be finite, given {r[col]!r}.")
-            return v
-
-        pcsa = num("pcsa_mm2")
-        if pcsa <= 0:
-            raise InputError(f"{where} ({mid}): pcsa_mm2 must be positive, given {pcsa:g}.")
-        group = r["group"].strip()
-        if group not in GROUPS:
-            raise InputError(f"{where} ({mid}): group must be one of {list(GROUPS)}, given {group!r}.")
-        ins_body = _body(r["insertion_body"], f"{where} ({mid}): insertion_body")
-        org_body = _body(r["origin_body"], f"{where} ({mid}): origin_body")
-        if ins_body not in ("humerus", "forearm"):
-            raise InputError(f"{where} ({mid}): insertion_body must be humerus or forearm, given {ins_body!r}.")
-        if org_body in ("humerus", "forearm"):
-            raise InputError(f"{where} ({mid}): origin_body must be on the trunk side, given {org_body!r}.")
-        d = np.array([num("init_dir_x"), num("init_dir_y"), num("init_dir_z")])
-        if np.linalg.norm(d) < 1e-9:
-            raise InputError(f"{where} ({mid}): initial direction must be non-zero, given {d.tolist()}.")
-        out.append(MuscleRow(
-            id=mid, name=r["name"].strip(), muscle=r["muscle"].strip(), group=group,
-            pcsa_mm2=pcsa, insertion_body=ins_body, origin_body=org_body,
-            insertion=np.array([num("ins_x"), num("ins_y"), num("ins_z")]),
-            origin=np.array([num("org_x"), num("org_y"), num("org_z")]),
-            initial_direction=d / np.linalg.norm(d),
-            table4_label=(r.get("table4_label") or "").strip(),
-        ))
+        out.append(_parse_row(r, f"muscle_table {p.name} line {k}", seen))
+        seen.add(out[-1].id)
     return tuple(out)
+
+
+def _parse_row(r: dict, line: str, seen: set[str]) -> MuscleRow:
+    """One validated row; ``line`` locates it in messages, ``seen`` holds the ids before it."""
+
+    def cell(col: str) -> str:
+        # A short row leaves None in its missing cells.
+        return (r.get(col) or "").strip()
+
+    mid = cell("id")
+    if not mid:
+        raise InputError(f"{line}: column id is empty; every row needs a segment id.")
+    if mid in seen:
+        raise InputError(f"{line}: column id value {mid!r} duplicates an earlier row; ids must be unique.")
+    where = f"{line}, row {mid}"
+
+    def num(col: str) -> float:
+        try:
+            v = float(cell(col))
+        except ValueError:
+            raise InputError(f"{where}: column {col} must be a number, given {r.get(col)!r}.") from None
+        if not np.isfinite(v):
+            raise InputError(f"{where}: column {col} must be finite, given {r.get(col)!r}.")
+        return v
+
+    def point(prefix: str) -> np.ndarray:
+        cols = [f"{prefix}_{a}" for a in "xyz"]
+        p = np.array([num(c) for c in cols])
+        for c, v in zip(cols, p):
+            if abs(v) > COORDINATE_BOUND:
+                raise InputError(f"{where}: column {c} must lie within +-{COORDINATE_BOUND:g} (humerus lengths, "
+                                 f"normalised coordinates), given {r.get(c)!r}.")
+        return p
+
+    pcsa = num("pcsa_mm2")
+    if pcsa <= 0:
+        raise InputError(f"{where}: column pcsa_mm2 must be positive (mm^2), given {r.get('pcsa_mm2')!r}.")
+    group = cell("group")
+    if group not in GROUPS:
+        raise InputError(f"{where}: column group must be one of {list(GROUPS)}, given {group!r}.")
+    ins_body = _body(cell("insertion_body"), f"{where}: column insertion_body")
+    org_body = _body(cell("origin_body"), f"{where}: column origin_body")
+    if ins_body not in ("humerus", "forearm"):
+        raise InputError(f"{where}: column insertion_body must be humerus or forearm, given {ins_body!r}.")
+    if org_body in ("humerus", "forearm"):
+        raise InputError(f"{where}: column origin_body must be on the trunk side "
+                         f"(scapula, clavicle, thorax), given {org_body!r}.")
+    insertion, origin = point("ins"), point("org")
+    gap = float(np.linalg.norm(insertion - origin))
+    if gap < MIN_ATTACHMENT_SEPARATION:
+        raise InputError(f"{where}: columns ins_x..ins_z {insertion.tolist()} lie {gap:.2g} humerus lengths from "
+                         f"org_x..org_z {origin.tolist()}; insertion and origin must be at least "
+                         f"{MIN_ATTACHMENT_SEPARATION:g} apart.")
+    d = np.array([num("init_dir_x"), num("init_dir_y"), num("init_dir_z")])
+    if np.linalg.norm(d) < 1e-9:
+        raise InputError(f"{where}: columns init_dir_x..init_dir_z must be a non-zero direction, "
+                         f"given {d.tolist()}.")
+    return MuscleRow(
+        id=mid, name=cell("name"), muscle=cell("muscle"), group=group,
+        pcsa_mm2=pcsa, insertion_body=ins_body, origin_body=org_body,
+        insertion=insertion, origin=origin, initial_direction=d / np.linalg.norm(d),
+        table4_label=cell("table4_label"),
+    )
 
 
 __all__ = [
     "MuscleRow", "MuscleSegment", "read_muscle_table", "default_muscle_table_path",
-    "SPECIFIC_TENSION_PA", "REQUIRED_COLUMNS", "BODIES",
+    "SPECIFIC_TENSION_PA", "REQUIRED_COLUMNS", "BODIES", "COORDINATE_BOUND", "MIN_ATTACHMENT_SEPARATION",
 ]

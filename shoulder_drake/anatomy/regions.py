@@ -6,8 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._repr import summary_repr
 
-@dataclass(frozen=True, eq=False)
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class HalfSpaceRegion:
     """The convex set {p : normals @ p <= offsets} in a body frame (m).
 
@@ -21,6 +23,8 @@ class HalfSpaceRegion:
     name: str
     normals: np.ndarray
     offsets: np.ndarray
+
+    __repr__ = summary_repr
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
         """(n,) max over planes of n.p - d: negative inside, exact inside and

@@ -28,6 +28,14 @@ body frames whose axes are related to J by a known rotation ``R_J_mesh``
 
 Forearm (TRI, BICL, BICS), thorax (LAT, PEC) and clavicle (DEL1) points are
 not fitted or snapped: those bodies have no mesh in J in this model.
+
+Quality gate (:func:`registration_problems`): a fit is refused when the
+scale lies outside :data:`SCALE_RANGE` or an RMS point-to-surface distance
+exceeds :data:`HUMERUS_RMS_LIMIT_M` or :data:`SCAPULA_RMS_LIMIT_M`.  A
+wrong table (a mistyped coordinate, points of another subject, a table in
+other axes) still "converges", but to a shrunken or mis-turned fit whose
+muscles no longer start and end on the bones; every later stage would
+silently compute with it.
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from .._repr import summary_repr
 from ..errors import ModelError
 
 #: OpenSim/MoBL-ARMS body axes (X anterior, Y superior, Z lateral) -> J
@@ -50,8 +59,26 @@ R_J_OPENSIM = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 #: sdf/meshes/README.md).
 DEFAULT_SCAPULA_JOINT_CENTER = np.array([-0.00955, -0.034, 0.009])
 
+#: Largest accepted RMS distance of the humeral table points (insertions) to
+#: the humerus after registration, m.  The default anatomy reaches 1.5 mm;
+#: the insertions lie on a compact, well-modelled bone, so a few mm means
+#: a wrong point or a wrong frame.
+HUMERUS_RMS_LIMIT_M = 3e-3
 
-@dataclass(frozen=True)
+#: Largest accepted RMS distance of the scapular table points (origins) to
+#: the scapula, m.  Looser than the humerus (the default reaches 6.0 mm):
+#: the origins are spread over a thin blade and processes that the coarse
+#: source mesh renders only roughly.
+SCAPULA_RMS_LIMIT_M = 10e-3
+
+#: Accepted range of the registration scale (table length unit / humerus
+#: mesh length).  Adult humeri vary by well under a factor of two, so a
+#: scale outside [0.5, 2] (or a non-positive one, which mirrors or
+#: collapses the table) means the table and meshes do not belong together.
+SCALE_RANGE = (0.5, 2.0)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class SphereFit:
     """Least-squares sphere (thesis Equ. 3).
 
@@ -64,6 +91,8 @@ class SphereFit:
     rms_m: float
     n_points: int
     points: np.ndarray
+
+    __repr__ = summary_repr
 
 
 def fit_sphere(points: np.ndarray, center0: np.ndarray | None = None) -> SphereFit:
@@ -82,7 +111,8 @@ def fit_sphere(points: np.ndarray, center0: np.ndarray | None = None) -> SphereF
         center0 = sol[:3]
     r0 = float(np.linalg.norm(p - center0, axis=1).mean())
     res = least_squares(lambda x: np.linalg.norm(p - x[:3], axis=1) - x[3], np.r_[center0, r0], method="lm")
-    return SphereFit(res.x[:3].copy(), float(res.x[3]), float(np.sqrt(np.mean(res.fun**2))), len(p), p)
+    return SphereFit(center=res.x[:3].copy(), radius=float(res.x[3]), rms_m=float(np.sqrt(np.mean(res.fun**2))),
+                     n_points=len(p), points=p)
 
 
 def fit_humeral_head(vertices: np.ndarray, vertex_normals: np.ndarray, iterations: int = 12) -> SphereFit:
@@ -129,17 +159,27 @@ def epicondyle_midpoint(vertices: np.ndarray) -> np.ndarray:
     return 0.5 * (distal[np.argmin(distal[:, 0])] + distal[np.argmax(distal[:, 0])])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True, repr=False)
 class PointResidual:
-    """Distance of one table point to its bone after registration (before snap)."""
+    """Distance of one table point to its bone after registration (before snap).
+
+    id : str, segment id; kind : ``insertion`` or ``origin``; body : the
+    bone (``humerus`` or ``scapula``); distance_m : float, m.
+    """
 
     id: str
-    kind: str  # "insertion" or "origin"
+    kind: str
     body: str
     distance_m: float
 
+    __repr__ = summary_repr
 
-@dataclass(frozen=True)
+    def describe(self) -> str:
+        """``SSC2 origin on scapula 12.3 mm``: one point for messages."""
+        return f"{self.id} {self.kind} on {self.body} {self.distance_m * 1e3:.1f} mm"
+
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Registration:
     """Result of placing the bones in J.
 
@@ -163,6 +203,12 @@ class Registration:
         Angle between the registered ISB long axis and -Z.
     residuals : tuple of PointResidual
         The per-point table.
+    problems : tuple of str
+        What the quality gate found (:func:`registration_problems`); empty
+        for a good fit.
+    gate_skipped : bool
+        True when the anatomy was loaded with
+        ``allow_poor_registration=True``, so ``problems`` did not stop it.
     """
 
     scale: float
@@ -175,6 +221,43 @@ class Registration:
     scapula_rms_m: float
     humerus_axis_tilt_rad: float
     residuals: tuple[PointResidual, ...]
+    problems: tuple[str, ...] = ()
+    gate_skipped: bool = False
+
+    __repr__ = summary_repr
+
+    def worst(self, body: str | None = None, n: int = 3) -> tuple[PointResidual, ...]:
+        """The ``n`` residuals farthest from their bone (on ``body`` only, if given), largest first."""
+        return _worst(self.residuals, body, n)
+
+
+def _worst(residuals: tuple[PointResidual, ...], body: str | None, n: int = 3) -> tuple[PointResidual, ...]:
+    pts = [r for r in residuals if body is None or r.body == body]
+    return tuple(sorted(pts, key=lambda r: -r.distance_m)[:n])
+
+
+def registration_problems(scale: float, humerus_rms_m: float, scapula_rms_m: float,
+                          residuals: tuple[PointResidual, ...]) -> tuple[str, ...]:
+    """The quality gate: one sentence per failed check, empty if the fit is acceptable.
+
+    Checks the scale against :data:`SCALE_RANGE` and the RMS distances
+    against :data:`HUMERUS_RMS_LIMIT_M` and :data:`SCAPULA_RMS_LIMIT_M`;
+    each sentence names the worst points (id, kind, body, distance in mm).
+    """
+    def worst(body: str | None) -> str:
+        return ", ".join(r.describe() for r in _worst(residuals, body)) or "none"
+
+    out: list[str] = []
+    lo, hi = SCALE_RANGE
+    if not (np.isfinite(scale) and lo <= scale <= hi):
+        out.append(f"registration scale {scale:.4g} is outside the plausible range [{lo:g}, {hi:g}] "
+                   f"(table points farthest from their bones: {worst(None)})")
+    for body, rms, limit in (("humerus", humerus_rms_m, HUMERUS_RMS_LIMIT_M),
+                             ("scapula", scapula_rms_m, SCAPULA_RMS_LIMIT_M)):
+        if not rms <= limit:  # also catches NaN
+            out.append(f"{body} RMS {rms * 1e3:.2f} mm exceeds the limit {limit * 1e3:g} mm "
+                       f"(worst points: {worst(body)})")
+    return tuple(out)
 
 
 def fit_rotations(
@@ -232,4 +315,5 @@ def fit_rotations(
 
 
 __all__ = ["SphereFit", "fit_sphere", "fit_humeral_head", "epicondyle_midpoint", "Registration",
-           "PointResidual", "fit_rotations", "R_J_OPENSIM", "DEFAULT_SCAPULA_JOINT_CENTER"]
+           "PointResidual", "fit_rotations", "registration_problems", "R_J_OPENSIM", "DEFAULT_SCAPULA_JOINT_CENTER",
+           "HUMERUS_RMS_LIMIT_M", "SCAPULA_RMS_LIMIT_M", "SCALE_RANGE"]

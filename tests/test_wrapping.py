@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+import copy
+import functools
+import json
+import logging
+import multiprocessing as mp
+import pickle
+import shutil
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
 
 import shoulder_drake as sd
+from shoulder_drake import _cache, _pool
 from shoulder_drake.anatomy.bones import BoneMesh
-from shoulder_drake.wrapping import build_field, get_wrapper, string_path
+from shoulder_drake.wrapping import Wrapper, build_field, get_wrapper, string_path
+from shoulder_drake.wrapping import solver as solver_mod
+from shoulder_drake.wrapping.distance import field_key
+from shoulder_drake.wrapping.solver import Chain, solve_strings
 
 RADIUS = 0.024  # humeral-head size
 
@@ -237,23 +251,239 @@ def test_bad_input(anatomy):
         sd.wrap(anatomy, sd.Pose(), muscles="")
     with pytest.raises(sd.InputError, match="processes"):
         sd.wrap_many(anatomy, [sd.Pose()], processes=0)
+    with pytest.raises(sd.InputError, match="at least one"):
+        sd.wrap(anatomy, sd.Pose(), muscles=" , ")
+    with pytest.raises(sd.InputError, match="muscles"):
+        sd.wrap(anatomy, sd.Pose(), muscles=5)
 
 
 def test_selection_gives_the_same_paths(anatomy, rest):
-    sub = sd.wrap(anatomy, sd.Pose(), muscles="DEL3,SSP1")
+    sub = sd.wrap(anatomy, sd.Pose(), muscles="DEL3, SSP1")
     assert sub.ids == ("DEL3", "SSP1")
+    assert sd.wrap(anatomy, sd.Pose(), muscles=("DEL3", "SSP1")).ids == sub.ids
     assert sub["SSP1"].length_m == pytest.approx(rest["SSP1"].length_m, abs=1e-9)
 
 
-def test_fields_are_cached_on_disk(anatomy, tmp_path, monkeypatch, capsys):
+@pytest.fixture
+def logs(caplog, monkeypatch):
+    """The package's log records (also when the CLI's handler made the package logger stop propagating)."""
+    monkeypatch.setattr(logging.getLogger("shoulder_drake"), "propagate", True)
+    caplog.set_level(logging.INFO, logger="shoulder_drake")
+    return caplog
+
+
+@pytest.fixture(scope="module")
+def ball():
+    s = trimesh.creation.icosphere(2, radius=0.01)
+    return BoneMesh.build("ball", s.vertices, s.faces, "analytic", "ball", subdivisions=0)
+
+
+def test_fields_are_cached_on_disk(ball, tmp_path, monkeypatch, logs):
     monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
-    f1 = build_field(anatomy.humerus)
-    assert "preparing" in capsys.readouterr().err
-    files = list(tmp_path.glob("field_humerus_*.npz"))
-    assert len(files) == 1
-    f2 = build_field(anatomy.humerus)
-    assert "preparing" not in capsys.readouterr().err
-    assert np.array_equal(f1.values, f2.values) and f1.key == f2.key
+    f1 = build_field(ball)
+    assert any("preparing the ball distance field" in m for m in logs.messages)
+    files = list(tmp_path.glob("fields/ball_*.npz"))
+    assert [f.name for f in files] == [f"ball_{f1.key}.npz"]
+    logs.clear()
+    f2 = build_field(ball)
+    assert not any("preparing" in m for m in logs.messages)
+    assert np.array_equal(f1.values, f2.values) and np.array_equal(f1.coeffs, f2.coeffs) and f1.key == f2.key
+    assert field_key(ball, (), 1.5e-3) != f1.key  # the spacing is part of the key
+
+
+DAMAGE = ("truncated", "garbage", "wrong_shape", "nan")
+
+
+def _damage(root: Path, rel: str, kind: str, arrays: dict[str, np.ndarray]) -> None:
+    """Spoil a cache entry: cut short, random bytes, or a valid checksum over wrong content."""
+    path = root / rel
+    assert path.is_file()
+    if kind == "truncated":
+        data = path.read_bytes()
+        path.write_bytes(data[:len(data) // 2])
+    elif kind == "garbage":
+        path.write_bytes(np.random.default_rng(7).bytes(4096))
+    else:
+        bad = {k: np.array(v) for k, v in arrays.items()}
+        k = sorted(bad)[0]
+        if kind == "wrong_shape":
+            bad[k] = bad[k][:-1]
+        else:
+            bad[k] = bad[k].astype(float)
+            bad[k].flat[bad[k].size // 2] = np.nan
+        _cache.save_arrays(rel, bad)  # checksum valid: only the content check can catch it
+    assert _cache.load_arrays(rel) is None or kind in ("wrong_shape", "nan")
+
+
+@pytest.mark.parametrize("kind", DAMAGE)
+def test_damaged_field_entry_is_rebuilt(ball, tmp_path, monkeypatch, logs, kind):
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    f1 = build_field(ball)
+    rel = f"fields/ball_{f1.key}.npz"
+    _damage(tmp_path, rel, kind, {"values": f1.values, "coeffs": f1.coeffs, "origin": f1.origin})
+    logs.clear()
+    f2 = build_field(ball)
+    assert any("damaged" in m for m in logs.messages), logs.messages
+    assert any("preparing" in m for m in logs.messages)
+    assert np.array_equal(f1.values, f2.values) and np.array_equal(f1.coeffs, f2.coeffs)
+    assert np.array_equal(f1.origin, f2.origin)
+    assert _cache.load_arrays(rel) is not None  # the entry was rewritten, valid
+    logs.clear()
+    build_field(ball)
+    assert not logs.messages
+
+
+@pytest.fixture(scope="module")
+def base_wrapper(anatomy):
+    """A Wrapper of its own (fields from the default cache), so tests can reset its rest routes."""
+    return Wrapper(anatomy)
+
+
+def _fresh(w: Wrapper) -> Wrapper:
+    """The same prepared fields, no rest routes in memory (so they are read or solved again)."""
+    c = copy.copy(w)
+    c._rest = {}
+    return c
+
+
+@pytest.mark.parametrize("kind", DAMAGE)
+def test_damaged_rest_route_entry_is_rebuilt(base_wrapper, tmp_path, monkeypatch, logs, kind):
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    w = _fresh(base_wrapper)
+    idx = list(range(len(w.ids)))
+    X1 = w.rest_nodes(idx)
+    rel = f"rest_routes/rest_{w.rest_key()}.npz"
+    _damage(tmp_path, rel, kind, dict(w._rest))
+    logs.clear()
+    X2 = _fresh(base_wrapper).rest_nodes(idx)
+    assert any("damaged" in m for m in logs.messages), logs.messages
+    assert np.array_equal(X1, X2)
+    assert _cache.load_arrays(rel) is not None
+
+
+def test_read_only_cache_is_read_and_not_written(ball, base_wrapper, tmp_path, monkeypatch, logs):
+    ro = tmp_path / "ro"
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(ro))
+    f1 = build_field(ball)
+    idx = list(range(len(base_wrapper.ids)))
+    X1 = _fresh(base_wrapper).rest_nodes(idx)
+    before = {p: p.stat().st_mtime_ns for p in ro.rglob("*")}
+    real = _cache._is_writable
+    monkeypatch.setattr(_cache, "_is_writable", lambda root: False if Path(root) == ro else real(root))
+    monkeypatch.setattr(_cache, "_FALLBACK", None)
+    logs.clear()
+    f2 = build_field(ball)
+    w = _fresh(base_wrapper)
+    w._solve_rest = lambda missing: pytest.fail(f"rest routes solved again: {missing}") if missing else None
+    X2 = w.rest_nodes(idx)
+    assert not any("preparing" in m or "damaged" in m for m in logs.messages), logs.messages
+    assert np.array_equal(f1.values, f2.values) and np.array_equal(X1, X2)
+    f3 = build_field(ball, spacing=1.5e-3)  # a new entry goes to the fallback folder
+    fallback = _cache._FALLBACK
+    try:
+        assert fallback is not None and fallback != ro
+        assert [p.name for p in fallback.glob("fields/ball_*.npz")] == [f"ball_{f3.key}.npz"]
+        assert any("cannot be written" in m for m in logs.messages)
+        assert {p: p.stat().st_mtime_ns for p in ro.rglob("*")} == before  # nothing written there
+        logs.clear()
+        build_field(ball, spacing=1.5e-3)  # and is read back from there
+        assert not any("preparing" in m for m in logs.messages)
+    finally:
+        if fallback is not None:
+            shutil.rmtree(fallback, ignore_errors=True)
+
+
+def test_wrapper_pickles_and_solves_the_same(base_wrapper):
+    w = base_wrapper
+    w2 = pickle.loads(pickle.dumps(w))
+    idx = w.indices("SSP1,ISP1,DEL3")
+    R = sd.Pose.from_degrees(20, 45, 10).R_JH
+    (s1, i1), (s2, i2) = w.continuation(idx, R), w2.continuation(idx, R)
+    assert np.array_equal(s1.result.nodes, s2.result.nodes) and np.array_equal(i1, i2)
+    assert np.array_equal(s1.A_J, s2.A_J) and np.array_equal(s1.B_J, s2.B_J)
+
+
+def test_wrap_many_blocks_under_spawn(anatomy, monkeypatch):
+    """map_jobs takes no start method, so its executor is patched to use spawn (the macOS/Windows
+    default): the Wrapper is pickled to the workers and the results are those of one process."""
+    spawn = functools.partial(ProcessPoolExecutor, mp_context=mp.get_context("spawn"))
+    opts = sd.WrapOptions(anchor_every=2)
+    poses = [sd.Pose.from_degrees(0, e, 0) for e in (0, 2, 4, 6)]
+    one = sd.wrap_many(anatomy, poses, muscles="SSP1,DEL3", options=opts, processes=1, progress=True)
+    monkeypatch.setattr(_pool, "ProcessPoolExecutor", spawn)
+    two = sd.wrap_many(anatomy, poses, muscles="SSP1,DEL3", options=opts, processes=2, progress=True)
+    for a, b in zip(one, two, strict=True):
+        assert np.array_equal(a.lengths_m, b.lengths_m) and np.array_equal(a.moment_arms_m, b.moment_arms_m)
+        assert [p.route_event for p in a] == [p.route_event for p in b]
+
+
+def _fake_pbsv(monkeypatch, info_for):
+    """Make LAPACK's pbsv report ``info_for(n_unknowns)`` (0 = fine) after solving."""
+    real = solver_mod._pbsv
+
+    def fake(ab, b, **kw):
+        c, x, info = real(ab, b, **kw)
+        return c, x, info_for(ab.shape[1]) or info
+
+    monkeypatch.setattr(solver_mod, "_pbsv", fake)
+
+
+def test_non_positive_definite_system_fails_the_solve(sphere_field, monkeypatch):
+    A, B = np.array([0.03, 0.0, 0.005]), np.array([-0.03, 0.002, 0.0])
+    pts, L, ok = string_path([sphere_field], A, B, n_nodes=24)
+    assert ok
+    _fake_pbsv(monkeypatch, lambda n: 1)
+    pts, L, ok = string_path([sphere_field], A, B, n_nodes=24)
+    assert not ok and np.all(np.isfinite(pts))
+
+
+def test_failed_segment_leaves_the_others_intact(sphere_field, monkeypatch):
+    A = np.array([[0.03, 0.0, 0.005], [0.0, 0.03, 0.004]])
+    B = np.array([[-0.03, 0.002, 0.0], [0.0, -0.03, -0.003]])
+    n = (20, 24)
+
+    def over_the_top(a, b, k):  # initial nodes: the chord lifted above the ball
+        t = np.linspace(0.0, 1.0, k + 2)[1:-1, None]
+        return (1 - t) * a + t * b + np.r_[0.0, 0.0, 0.03]
+
+    X0 = np.vstack([over_the_top(A[j], B[j], n[j]) for j in range(2)])
+    alone = solve_strings(Chain.from_counts([20]), X0[:20], A[:1], B[:1], [sphere_field.evaluate])
+    # Pivot failing in segment 1 (unknown 3 * 20 + 5) while both segments are solved together.
+    _fake_pbsv(monkeypatch, lambda m: 3 * 20 + 6 if m == 3 * sum(n) else 0)
+    res = solve_strings(Chain.from_counts(n), X0, A, B, [sphere_field.evaluate])
+    assert res.failed.tolist() == [False, True] and res.converged.tolist() == [True, False]
+    assert alone.converged[0] and np.allclose(res.nodes[:20], alone.nodes, atol=1e-12, rtol=0)
+    assert np.array_equal(res.nodes[20:], X0[20:])  # frozen where it was (its first step failed)
+    _fake_pbsv(monkeypatch, lambda m: -3)
+    with pytest.raises(sd.SolverError, match="dpbsv"):
+        solve_strings(Chain.from_counts(n), X0, A, B, [sphere_field.evaluate])
+
+
+def test_to_dict_is_the_paths_json_schema(anatomy):
+    mp_ = sd.wrap(anatomy, sd.Pose.from_degrees(10, 30, 5), muscles="SSP1,DEL3")
+    d = mp_.to_dict()
+    assert list(d) == ["anatomy", "pose_deg", "segments", "warnings"]
+    assert d["anatomy"] == anatomy.identifier
+    assert d["pose_deg"] == pytest.approx({"plane_of_elevation": 10, "elevation": 30, "axial_rotation": 5})
+    assert [s["id"] for s in d["segments"]] == ["SSP1", "DEL3"]
+    s, p = d["segments"][0], mp_["SSP1"]
+    assert list(s) == ["id", "length_m", "moment_arm_m", "line_of_action", "exit_point_m", "contact_bodies",
+                       "n_contact_nodes", "min_clearance_m", "status", "iterations"]
+    assert s["length_m"] == p.length_m and s["moment_arm_m"]["axial_rotation"] == p.moment_arms_m[2]
+    assert s["line_of_action"] == p.line_of_action.tolist() and s["contact_bodies"] == list(p.touches)
+    assert s["n_contact_nodes"] == len(p.contact_points) and s["status"] == "converged"
+    assert json.loads(json.dumps(d, allow_nan=False)) == d
+
+
+def test_results_print_briefly(rest):
+    for obj in (rest, rest["SSP1"]):
+        text = repr(obj)
+        assert len(text) < 800 and "\n" not in text, text
+    assert "paths=<27 × MusclePath>" in repr(rest) and "points=array(shape=" in repr(rest["SSP1"])
+    with pytest.raises(AttributeError):
+        rest.wall_time_s = 0.0  # frozen
+    with pytest.raises(TypeError):
+        sd.MusclePaths(rest.pose, rest.anatomy_id, rest.paths, 0.0)  # keyword-only
 
 
 def test_wrapper_is_reused(anatomy):

@@ -8,7 +8,9 @@ import numpy as np
 
 from ..anatomy.frames import Pose
 from ..anatomy.model import load_anatomy
-from .paths import Wrapper, WrapOptions, wrap_many
+from .sweep import wrap_many
+from .types import WrapOptions
+from .wrapper import Wrapper
 
 
 def bench_wrapping(n_poses: int = 100, max_elevation_rad: float = np.radians(120.0)) -> dict:

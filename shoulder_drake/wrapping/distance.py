@@ -15,25 +15,30 @@ difference whose cut edges are rounded over ``CUT_BLEND_M``.
 Interpolation is a cubic B-spline on prefiltered coefficients (an
 interpolating spline, C2, so the solver sees continuous normals); the
 prototype found trilinear interpolation gave 2-5x larger moment-arm errors.
-Fields are cached on disk (``platformdirs`` user cache), keyed by the
-content hash of the inputs, and built once with a progress message.
+
+Fields are built once and kept in the package cache (:mod:`shoulder_drake._cache`)
+as ``fields/<body>_<key>.npz``, the key a content hash of everything the
+field depends on (:func:`field_key`).  A damaged entry (truncated, garbage,
+wrong shape, non-finite values) is logged as a warning and rebuilt.  Build
+progress goes to the package logger (INFO).
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
 
+from .. import _cache
+from .._log import get_logger
+from .._repr import summary_repr
 from ..anatomy.bones import BoneMesh
-from ..errors import ModelError
 from ..anatomy.regions import CUT_BLEND_M, HalfSpaceRegion, csg_difference, regions_signed_distance
+from ..errors import ModelError
+
+log = get_logger(__name__)
 
 #: Bumped whenever the field construction changes, so old caches are ignored.
 FIELD_VERSION = 4
@@ -57,7 +62,7 @@ def _bspline_weights(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return w, dw
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class DistanceField:
     """A signed distance field on a grid with cubic B-spline interpolation.
 
@@ -73,7 +78,7 @@ class DistanceField:
     coeffs : (nx, ny, nz) float64
         Prefiltered spline coefficients.
     key : str
-        Content hash the field was built from.
+        Content hash the field was built from (:func:`field_key`).
     """
 
     name: str
@@ -82,6 +87,8 @@ class DistanceField:
     values: np.ndarray
     coeffs: np.ndarray
     key: str
+
+    __repr__ = summary_repr
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -146,32 +153,37 @@ def _OFFSETS(sy: int, sz: int) -> np.ndarray:
     return _OFFSET_CACHE[key]
 
 
-def cache_dir() -> Path:
-    """Folder for prepared fields: ``$SHOULDER_DRAKE_CACHE`` or the user cache folder."""
-    env = os.environ.get("SHOULDER_DRAKE_CACHE")
-    if env:
-        return Path(env)
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("shoulder_drake"))
-
-
 def field_key(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: float) -> str:
-    h = hashlib.sha256()
-    h.update(f"v{FIELD_VERSION}:{bone.name}:{spacing:.6e}:{CUT_BLEND_M:.6e}".encode())
-    h.update(np.ascontiguousarray(bone.refined_vertices).tobytes())
-    h.update(np.ascontiguousarray(bone.refined_faces).tobytes())
+    """Content key of a field: construction version, mesh bytes, excluded regions, spacing and blend."""
+    parts: list[object] = ["distance_field", FIELD_VERSION, bone.name, float(spacing), CUT_BLEND_M,
+                           bone.refined_vertices, bone.refined_faces, len(regions)]
     for r in regions:
-        h.update(r.name.encode())
-        h.update(np.ascontiguousarray(r.normals).tobytes())
-        h.update(np.ascontiguousarray(r.offsets).tobytes())
-    return h.hexdigest()[:24]
+        parts += [r.name, np.asarray(r.normals), np.asarray(r.offsets)]
+    return _cache.content_key(*parts)
 
 
-def _progress(msg: str) -> None:
-    if os.environ.get("SHOULDER_DRAKE_QUIET"):
-        return
-    print(msg, file=sys.stderr, flush=True)
+def _grid(bone: BoneMesh, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, hi, shape): corners of the interpolation box (margin around the mesh) and node counts."""
+    lo = bone.refined_vertices.min(0) - _MARGIN_M
+    hi = bone.refined_vertices.max(0) + _MARGIN_M
+    return lo, hi, np.ceil((hi - lo) / spacing).astype(int) + 1
+
+
+def _entry_check(origin: np.ndarray, shape: tuple[int, ...]):
+    """The ``check`` of a cached field: the grid it must have and finite numbers throughout."""
+
+    def check(z: dict[str, np.ndarray]) -> None:
+        for name, want in (("values", shape), ("coeffs", shape), ("origin", (3,))):
+            if name not in z:
+                raise ValueError(f"missing array {name!r}")
+            if z[name].shape != want:
+                raise ValueError(f"{name} has shape {z[name].shape}, expected {want}")
+            if not np.all(np.isfinite(z[name])):
+                raise ValueError(f"{name} holds non-finite values")
+        if not np.array_equal(z["origin"], origin):
+            raise ValueError(f"origin {z['origin'].tolist()} differs from the mesh's grid {origin.tolist()}")
+
+    return check
 
 
 #: Largest fraction of samples (farther than 2 mm from the surface) whose
@@ -207,28 +219,45 @@ def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarra
 
 def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
                 spacing: float = DEFAULT_SPACING_M, use_cache: bool = True) -> DistanceField:
-    """Build (or load from the cache) the distance field of one wrapping body."""
+    """Build (or load from the cache) the distance field of one wrapping body.
+
+    Parameters
+    ----------
+    bone : BoneMesh
+        The body's mesh, in its body frame.
+    regions : tuple of HalfSpaceRegion
+        Parts cut out of the body (the scapula's acromion and coracoid).
+    spacing : float, m
+        Grid spacing.
+    use_cache : bool
+        Load from / save to the package cache (``fields/<body>_<key>.npz``).
+
+    Returns
+    -------
+    DistanceField
+
+    Raises
+    ------
+    ModelError
+        If the mesh has holes too large for a reliable inside/outside test.
+    """
     key = field_key(bone, regions, spacing)
-    path = cache_dir() / f"field_{bone.name}_{key}.npz"
-    if use_cache and path.is_file():
-        try:
-            with np.load(path) as z:
-                values, coeffs, origin = z["values"], z["coeffs"], z["origin"]
-            return DistanceField(bone.name, origin, spacing, values, coeffs, key)
-        except (OSError, KeyError, ValueError):
-            pass  # a damaged cache file is rebuilt below
+    rel = f"fields/{bone.name}_{key}.npz"
+    lo, hi, shape = _grid(bone, spacing)
+    if use_cache:
+        z = _cache.load_arrays(rel, check=_entry_check(lo, tuple(int(n) for n in shape)))
+        if z is not None:
+            return DistanceField(name=bone.name, origin=z["origin"], spacing=spacing, values=z["values"],
+                                 coeffs=z["coeffs"], key=key)
     t0 = time.perf_counter()
-    where = f"once; cached in {path.parent}" if use_cache else "not cached"
-    _progress(f"shoulder_drake: preparing the {bone.name} distance field ({where}) ...")
-    lo = bone.refined_vertices.min(0) - _MARGIN_M
-    hi = bone.refined_vertices.max(0) + _MARGIN_M
-    shape = np.ceil((hi - lo) / spacing).astype(int) + 1
+    where = f"once; cached in {_cache.write_root() / 'fields'}" if use_cache else "not cached"
+    log.info("preparing the %s distance field (%s) ...", bone.name, where)
     # Coarse pre-pass over the whole box.
     c_shape = np.ceil((hi - lo) / _COARSE_M).astype(int) + 1
     c_axes = [lo[k] + _COARSE_M * np.arange(c_shape[k]) for k in range(3)]
     c_pts = np.stack(np.meshgrid(*c_axes, indexing="ij"), -1).reshape(-1, 3)
     coarse = _sample(bone, regions, c_pts, check=True).reshape(c_shape)
-    _progress(f"  {bone.name}: coarse pass {c_pts.shape[0]} points, {time.perf_counter() - t0:.1f} s")
+    log.info("  %s: coarse pass %d points, %.1f s", bone.name, c_pts.shape[0], time.perf_counter() - t0)
     idx = np.stack(np.meshgrid(*[np.arange(shape[k]) * spacing / _COARSE_M for k in range(3)], indexing="ij"))
     values = ndimage.map_coordinates(coarse, idx.reshape(3, -1), order=1, mode="nearest")
     band = np.abs(values) < _BAND_M
@@ -236,13 +265,10 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
     values[band] = _sample(bone, regions, f_pts)
     values = values.reshape(shape).astype(np.float32)
     coeffs = ndimage.spline_filter(values.astype(np.float64), order=3, mode="nearest")
-    _progress(f"  {bone.name}: fine band {len(f_pts)} points, done in {time.perf_counter() - t0:.1f} s")
+    log.info("  %s: fine band %d points, done in %.1f s", bone.name, len(f_pts), time.perf_counter() - t0)
     if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-        np.savez(tmp, values=values, coeffs=coeffs, origin=lo)
-        os.replace(tmp, path)
-    return DistanceField(bone.name, lo, spacing, values, coeffs, key)
+        _cache.save_arrays(rel, {"values": values, "coeffs": coeffs, "origin": lo})
+    return DistanceField(name=bone.name, origin=lo, spacing=spacing, values=values, coeffs=coeffs, key=key)
 
 
-__all__ = ["DistanceField", "build_field", "cache_dir", "field_key", "DEFAULT_SPACING_M"]
+__all__ = ["DistanceField", "build_field", "field_key", "DEFAULT_SPACING_M", "FIELD_VERSION"]

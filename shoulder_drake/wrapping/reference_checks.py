@@ -17,10 +17,11 @@ import numpy as np
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
 from ..resources import reference_rows as _rows
-from .paths import MusclePaths, wrap_many
+from .sweep import wrap_many
+from .types import MusclePaths
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ReferenceCheck:
     """One published statement and our verdict on it."""
 
@@ -59,8 +60,8 @@ def run_reference_checks(anatomy: Anatomy, elevation_sweep: Sequence[MusclePaths
 
     def add(ref: str, segs, evaluation: str, value: str, ok: bool) -> None:
         r = rows[ref]
-        out.append(ReferenceCheck(ref, r["source"].split(".")[0], f"{r['item']}: {r['value']}", tuple(segs),
-                                  evaluation, value, bool(ok)))
+        out.append(ReferenceCheck(ref_id=ref, source=r["source"].split(".")[0], statement=f"{r['item']}: {r['value']}",
+                                  segments=tuple(segs), evaluation=evaluation, value=value, agrees=bool(ok)))
 
     def frac_positive(segs, sign=+1, mask=None):
         m = np.ones(len(elev_deg), bool) if mask is None else mask

@@ -19,28 +19,47 @@ LAPACK ``pbsv``), whatever the number of segments.  A per-segment trust
 radius bounds the step; nodes that end a step inside a body are projected
 back along the field gradient.  Stopping rule: the largest node step is
 below ``tol`` and no node is deeper than ``tol`` inside a body.
+
+Entry points: :func:`solve_strings` relaxes a batch of strings given as a
+:class:`Chain` against arbitrary body evaluators (the wrapper calls it
+through :meth:`.Wrapper.solve`, which returns a :class:`Solved`);
+:func:`string_path` is the general one-string form for fixed obstacles
+given as distance fields.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
 
 import numpy as np
+
+from .._repr import summary_repr
+from ..errors import SolverError
+
+if TYPE_CHECKING:  # only for annotations: distance.py does not import this module
+    from .distance import DistanceField
 
 #: A body evaluator: points (m, 3) in J -> (phi (m,), gradient (m, 3) in J).
 BodyEval = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SolverSettings:
     """Numerical settings of the string solver (SI units).
 
-    tol_m : stop when the largest node step and the deepest penetration are below this.
-    max_iterations : SQP iterations before reporting "not converged".
-    trust_m : largest node displacement per iteration.
-    penalty : stiffness of the active constraints relative to the string (dimensionless).
-    active_margin_m : nodes closer than this to a body carry its linearised constraint.
+    Attributes
+    ----------
+    tol_m : float, m
+        Stop when the largest node step and the deepest penetration are below this.
+    max_iterations : int
+        SQP iterations before reporting "not converged".
+    trust_m : float, m
+        Largest node displacement per iteration.
+    penalty : float
+        Stiffness of the active constraints relative to the string (dimensionless).
+    active_margin_m : float, m
+        Nodes closer than this to a body carry its linearised constraint.
     """
 
     tol_m: float = 2e-7
@@ -50,14 +69,20 @@ class SolverSettings:
     active_margin_m: float = 1.5e-3
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Chain:
     """Topology of the stacked strings.
 
-    counts : (K,) interior nodes per segment.
-    seg : (M,) segment of each node.
-    first, last : (M,) bool, node is first/last of its segment.
-    start : (K,) index of each segment's first node.
+    Attributes
+    ----------
+    counts : (K,) int
+        Interior nodes per segment.
+    seg : (M,) int
+        Segment of each node.
+    first, last : (M,) bool
+        Node is first/last of its segment.
+    start : (K,) int
+        Index of each segment's first node.
     """
 
     counts: np.ndarray
@@ -65,6 +90,8 @@ class Chain:
     first: np.ndarray
     last: np.ndarray
     start: np.ndarray
+
+    __repr__ = summary_repr
 
     @classmethod
     def from_counts(cls, counts: Sequence[int]) -> "Chain":
@@ -75,21 +102,58 @@ class Chain:
         last = np.zeros(int(c.sum()), bool)
         first[start] = True
         last[start + c - 1] = True
-        return cls(c, seg, first, last, start)
+        return cls(counts=c, seg=seg, first=first, last=last, start=start)
 
     @property
     def n_nodes(self) -> int:
         return int(self.counts.sum())
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class SolveResult:
-    """Raw solver output (internal): nodes (M, 3) in J, per-segment status."""
+    """Raw solver output: nodes and per-segment status.
+
+    Attributes
+    ----------
+    nodes : (M, 3) float, m
+        Interior nodes in J (the frame of the body evaluators).
+    phi : (M, n_bodies) float, m
+        Signed distances of the nodes to each body at the solution.
+    iterations : (K,) int
+        Iterations until each segment stopped moving.
+    converged : (K,) bool
+    failed : (K,) bool
+        The segment's linear system was not positive definite (LAPACK
+        ``pbsv`` refused it, e.g. non-finite field gradients): it was
+        frozen at its last valid nodes and is never ``converged``.
+    """
 
     nodes: np.ndarray
-    phi: np.ndarray  # (M, n_bodies) signed distances at the solution
-    iterations: np.ndarray  # (K,) iterations until each segment stopped moving
-    converged: np.ndarray  # (K,) bool
+    phi: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    failed: np.ndarray
+
+    __repr__ = summary_repr
+
+
+class Solved(NamedTuple):
+    """One batched solve with the end points it used (what :meth:`.Wrapper.solve` returns).
+
+    Attributes
+    ----------
+    chain : Chain
+    A_J : (K, 3) float, m
+        Insertions in J at the solved pose.
+    B_J : (K, 3) float, m
+        Origins in J.
+    result : SolveResult
+    """
+
+    chain: Chain
+    A_J: np.ndarray
+    B_J: np.ndarray
+    result: SolveResult
 
 
 def _banded(first: np.ndarray, D: np.ndarray) -> np.ndarray:
@@ -146,6 +210,7 @@ def solve_strings(
     mu, tol = settings.penalty, settings.tol_m
     iterations = np.zeros(K, np.int64)
     converged = np.zeros(K, bool)
+    failed = np.zeros(K, bool)
     phi = np.empty((M, nb))
     grad = np.empty((M, nb, 3))
     eye4 = 4.0 * np.eye(3)
@@ -193,10 +258,8 @@ def solve_strings(
             X[m] -= (phi[m, b] / np.maximum((g * g).sum(1), 1e-12))[:, None] * g * 1.05
         evaluate(np.flatnonzero(deep.any(axis=1)))
     active = phi < 1e-9
-    prev_all = np.empty_like(X)
-    next_all = np.empty_like(X)
     for it in range(settings.max_iterations):
-        moving = ~converged
+        moving = ~converged & ~failed
         if not moving.any():
             break
         rows = np.flatnonzero(moving[chain.seg])
@@ -211,6 +274,7 @@ def solve_strings(
         ph, gr = phi[rows], grad[rows]
         cand = ph < settings.active_margin_m
         act = active[rows]
+        bad = -1
         for _inner in range(12):
             D = np.broadcast_to(eye4, (len(rows), 3, 3)).copy()
             rhs = rhs0.copy()
@@ -220,12 +284,22 @@ def solve_strings(
                 D[m] += mu * n[:, :, None] * n[:, None, :]
                 rhs[m] -= mu * n * ph[m, b][:, None]
             _, sol, info = _pbsv(_banded(first, D), rhs.reshape(-1, 1), lower=0, overwrite_ab=1, overwrite_b=1)
+            if info != 0:
+                bad = _failed_segment(info, seg)
+                break
             delta = sol.reshape(-1, 3)
             lin = ph + np.einsum("mbk,mk->mb", gr, delta)  # predicted phi after the step
             new_act = (act & (lin < 1e-12)) | (cand & ~act & (lin < -tol))
             if np.array_equal(new_act, act):
                 break
             act = new_act
+        if bad >= 0:
+            # The system is block diagonal by segment, so only the segment holding the
+            # failing pivot is affected: freeze it (explicit failure, never "converged")
+            # and redo this iteration for the others, leaving their results intact.
+            failed[bad] = True
+            iterations[bad] = it + 1
+            continue
         active[rows] = act
         # Per-segment trust radius.
         step = np.linalg.norm(delta, axis=1)
@@ -248,9 +322,64 @@ def solve_strings(
         iterations[moving] = it + 1
         converged |= moving & (seg_max * scale < tol) & (depth < 10 * tol)
     evaluate(everything)  # exact distances everywhere for the caller (contacts, clearance)
-    return SolveResult(X, phi.copy(), iterations, converged)
+    return SolveResult(nodes=X, phi=phi.copy(), iterations=iterations, converged=converged, failed=failed)
+
+
+def _failed_segment(info: int, seg: np.ndarray) -> int:
+    """The segment whose block of the banded system LAPACK could not factorise.
+
+    ``info > 0`` from ``pbsv`` is the order of the first leading minor that
+    is not positive definite: unknown ``info - 1``, i.e. node ``(info - 1) // 3``
+    of the rows being solved.  The matrix 2L + penalties is positive definite
+    for any finite input, so this only happens with non-finite gradients or
+    distances; it is reported as a failed segment (an explicit status, the
+    house rule for solver failures) rather than raised, because one bad
+    segment must not discard the other segments of the batch.  ``info < 0``
+    (an illegal argument) is a programming error and raises.
+    """
+    if info < 0:
+        raise SolverError(f"LAPACK dpbsv rejected argument {-info} of the string solver's banded system "
+                          "(an internal error; please report it).")
+    return int(seg[(info - 1) // 3])
+
+
+def string_path(fields: Sequence["DistanceField"], A: np.ndarray, B: np.ndarray, n_nodes: int = 48,
+                via: np.ndarray | None = None, settings: SolverSettings | None = None
+                ) -> tuple[np.ndarray, float, bool]:
+    """Shortest string from A to B around fixed obstacles given as distance fields.
+
+    The general form of what :func:`.wrap` does for muscles, for any
+    obstacles in one frame (used by the analytic tests).
+
+    Parameters
+    ----------
+    fields : sequence of DistanceField
+        Obstacles, in the frame of A and B.
+    A, B : (3,) float, m
+        End points.
+    n_nodes : int
+        Interior nodes.
+    via : (3,) float, m, optional
+        A point the initial guess passes near (picks the side to go round).
+    settings : SolverSettings, optional
+
+    Returns
+    -------
+    points : (n_nodes + 2, 3) float, m
+    length : float, m
+    converged : bool
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    t = np.linspace(0.0, 1.0, int(n_nodes) + 2)[1:-1, None]
+    W = 0.5 * (A + B) if via is None else np.asarray(via, float)
+    X0 = (1 - t) ** 2 * A + 2 * t * (1 - t) * (2 * W - 0.5 * (A + B)) + t ** 2 * B
+    chain = Chain.from_counts([int(n_nodes)])
+    res = solve_strings(chain, X0, A[None], B[None], [f.evaluate for f in fields], settings or SolverSettings())
+    pts = np.vstack([A, res.nodes, B])
+    return pts, float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), bool(res.converged[0])
 
 
 from scipy.linalg.lapack import dpbsv as _pbsv  # noqa: E402  (LAPACK banded Cholesky solve)
 
-__all__ = ["Chain", "SolverSettings", "SolveResult", "solve_strings", "BodyEval"]
+__all__ = ["Chain", "SolverSettings", "SolveResult", "Solved", "solve_strings", "string_path", "BodyEval"]

@@ -1,26 +1,39 @@
-"""Checks of the wrapping stage: the tendon-excursion identity and smoothness."""
+"""Checks of the wrapping stage: the tendon-excursion identity (:func:`moment_arm_identity`).
+
+For a shortest path the moment arm about an axis equals -dL/dtheta about
+that axis; :func:`moment_arm_identity` compares the geometric moment arms
+of :meth:`.Wrapper.assemble` with central differences of the length,
+solved with :meth:`.Wrapper.solve` / :meth:`.Wrapper.carry` on either side.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
+from .._repr import summary_repr
 from ..errors import InputError
-from .paths import WrapOptions, get_wrapper
+from .types import MOTION_AXIS_NAMES, WrapOptions
+from .wrapper import get_wrapper
 
-AXES = ("elevation", "plane_of_elevation", "axial_rotation")
+#: The axes :func:`moment_arm_identity` accepts (the motion axes, in moment-arm order).
+AXES = MOTION_AXIS_NAMES
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class IdentityCheck:
     """Moment arms from the line of action against -dL/dtheta (finite differences).
 
-    poses : tuple of Pose; ids : tuple of str; axis : str
+    Attributes
+    ----------
+    poses : tuple of Pose, length P
+    ids : tuple of str, length K
+    axis : str
     geometric_m, excursion_m : (P, K) float, m
     transition : (P, K) bool
         The path changes route between -h and +h (its moment arm jumps by
@@ -36,6 +49,8 @@ class IdentityCheck:
     geometric_m: np.ndarray
     excursion_m: np.ndarray
     transition: np.ndarray
+
+    __repr__ = summary_repr
 
     @property
     def error_m(self) -> np.ndarray:
@@ -53,7 +68,7 @@ class IdentityCheck:
 
 
 def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "elevation",
-                        step_rad: float = np.radians(0.2), muscles=None,
+                        step_rad: float = np.radians(0.2), muscles: Iterable[str] | str | None = None,
                         options: WrapOptions | None = None, jump_m: float = 2e-3,
                         length_tol_m: float = 5e-5) -> IdentityCheck:
     """Compare m . e_axis with -(L(+h) - L(-h)) / 2h, rotating the humerus about e_axis.
@@ -61,6 +76,24 @@ def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "el
     For each pose the humerus is turned by +-h about the pose's motion axis
     (about the joint centre) and the lengths are re-solved warm from the
     pose's own solution, so both sides use the same route.
+
+    Parameters
+    ----------
+    anatomy : Anatomy
+    poses : sequence of Pose, length P
+        Swept in order (each solved warm from the previous one).
+    axis : str
+        One of :data:`AXES`.
+    step_rad : float, rad
+        Half-width h of the central difference.
+    muscles : iterable of str or comma-separated str, optional
+    options : WrapOptions, optional
+    jump_m, length_tol_m : float, m
+        Thresholds of the route-transition test (see :class:`IdentityCheck`).
+
+    Returns
+    -------
+    IdentityCheck
     """
     if axis not in AXES:
         raise InputError(f"axis must be one of {list(AXES)}, given {axis!r}.")
@@ -76,12 +109,12 @@ def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "el
         else:
             solved, iters = w.continuation(idx, R, X, R_prev)
         paths = w.assemble(idx, pose, R, solved, iters)
-        X, R_prev = solved[3].nodes, R
+        X, R_prev = solved.result.nodes, R
         e_axis = pose.motion_axes.matrix[j]
         L, side_ma = [], []
         for sgn in (+1.0, -1.0):
             R_s = Rotation.from_rotvec(sgn * step_rad * e_axis).as_matrix() @ R
-            sol = w._solve(idx, R_s, w._carry(idx, X, R, R_s))
+            sol = w.solve(idx, R_s, w.carry(idx, X, R, R_s))
             chain, A, B, res = sol
             side_ma.append(np.array([p.moment_arm_vector_m @ e_axis
                                      for p in w.assemble(idx, pose, R_s, sol, res.iterations)]))
@@ -98,8 +131,8 @@ def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "el
         predicted = -0.5 * (side_ma[0] + side_ma[1]) * 2 * step_rad
         jumps.append((np.abs(side_ma[0] - side_ma[1]) > jump_m)
                      | (np.abs((L[0] - L[1]) - predicted) > length_tol_m))
-    return IdentityCheck(tuple(poses), tuple(w.ids[k] for k in idx), axis, np.array(geo), np.array(exc),
-                         np.array(jumps))
+    return IdentityCheck(poses=tuple(poses), ids=tuple(w.ids[k] for k in idx), axis=axis,
+                         geometric_m=np.array(geo), excursion_m=np.array(exc), transition=np.array(jumps))
 
 
 __all__ = ["IdentityCheck", "moment_arm_identity"]

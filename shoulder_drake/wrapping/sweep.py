@@ -1,0 +1,213 @@
+"""Muscle paths at poses: :func:`wrap` for one pose, :func:`wrap_many` for sweeps.
+
+:func:`wrap` reaches its pose by continuation from rest (see :mod:`.wrapper`).
+Sweeps (:func:`wrap_many`) warm-start each pose from its predecessor and
+restart the continuation from rest every ``WrapOptions.anchor_every``
+poses.  Those blocks are independent, so they are shared out to worker
+processes (:func:`shoulder_drake._pool.map_jobs`, the prepared
+:class:`.Wrapper` as the workers' state) and the results do not depend on
+the number of processes.
+
+Route events.  A path whose length changes by more than its moment arms
+predict (virtual work, see :func:`flag_route_events`) is flagged with
+``route_event = "route_change"``; a change in the set of bodies it touches
+with ``"contact_change"`` (lift-off or new contact).  Events are relative
+to the previous pose of the sweep, across block boundaries too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .._checks import positive
+from .._log import get_logger, progress as _progress
+from .._pool import map_jobs
+from ..anatomy.frames import Pose
+from ..anatomy.model import Anatomy
+from ..errors import InputError
+from .types import MusclePath, MusclePaths, WrapOptions
+from .wrapper import Wrapper, get_wrapper
+
+log = get_logger(__name__)
+
+
+def flag_route_events(path: MusclePath, prev: MusclePath, o: WrapOptions, rotvec: np.ndarray) -> MusclePath:
+    """``path`` with its ``route_event`` set relative to ``prev``, the same segment at the previous pose.
+
+    On one route dL = -m . rotvec to third order (m averaged over the two
+    poses), so a length change the moment arms do not explain (above
+    ``route_tol_m``) means the path jumped.  Two routes of almost equal
+    length but different lines of action are caught by the moment arms
+    themselves: a continuous change gives |(m2 - m1) . rotvec| ~ |dm/dtheta|
+    dtheta^2, so a value above ``route_ma_rate_m * dtheta^2`` (0.5 m/rad is
+    8.7 mm per degree, far steeper than any continuous wrapping change seen)
+    means a jump.  Designed for steps of 1-2 deg.
+
+    Parameters
+    ----------
+    path, prev : MusclePath
+    o : WrapOptions
+    rotvec : (3,) float, rad
+        Rotation vector (in J) of the humerus from the previous pose to this one.
+    """
+    event = ""
+    if set(path.touches) != set(prev.touches):
+        event = "contact_change"
+    m1, m2 = prev.moment_arm_vector_m, path.moment_arm_vector_m
+    predicted = -0.5 * (m1 + m2) @ rotvec
+    dtheta2 = float(rotvec @ rotvec)
+    if abs(path.length_m - prev.length_m - predicted) > o.route_tol_m or \
+            abs((m2 - m1) @ rotvec) > o.route_ma_rate_m * dtheta2:
+        event = "route_change"
+    if not event:
+        return path
+    return dataclasses.replace(path, route_event=event)
+
+
+def _flag_all(paths: list[MusclePath], previous: MusclePaths | None, pose: Pose,
+              o: WrapOptions) -> list[MusclePath]:
+    if previous is None:
+        return paths
+    rotvec = Rotation.from_matrix(pose.R_JH @ previous.pose.R_JH.T).as_rotvec()
+    return [flag_route_events(p, previous[p.id], o, rotvec) if p.id in previous.ids else p for p in paths]
+
+
+def wrap(anatomy: Anatomy, pose: Pose, muscles: Iterable[str] | str | None = None,
+         options: WrapOptions | None = None) -> MusclePaths:
+    """Wrapped paths of the muscle segments at one pose.
+
+    Parameters
+    ----------
+    anatomy : Anatomy
+    pose : Pose
+    muscles : iterable of str or comma-separated str, optional
+        Segment ids (default all, in table order).
+    options : WrapOptions, optional
+
+    Returns
+    -------
+    MusclePaths
+    """
+    if not isinstance(pose, Pose):
+        raise InputError(f"pose must be a shoulder_drake.Pose, given {type(pose).__name__}.")
+    t0 = time.perf_counter()
+    w = get_wrapper(anatomy, options)
+    idx = w.indices(muscles)
+    R = pose.R_JH
+    solved, iters = w.continuation(idx, R)
+    paths = w.assemble(idx, pose, R, solved, iters)
+    return MusclePaths(pose=pose, anatomy_id=anatomy.identifier, paths=tuple(paths),
+                       wall_time_s=time.perf_counter() - t0, warnings=w.pose_warnings(idx, R, paths))
+
+
+def _sweep(w: Wrapper, idx: list[int], poses: Sequence[Pose], tick=None) -> list[MusclePaths]:
+    """One block: continuation from rest to the first pose, then warm starts from the predecessor."""
+    out: list[MusclePaths] = []
+    X, R_prev, prev = None, None, None
+    for pose in poses:
+        t0 = time.perf_counter()
+        R = pose.R_JH
+        if X is None:
+            solved, iters = w.continuation(idx, R)
+        else:
+            rots = Rotation.from_matrix(np.stack([R_prev, R]))
+            if float((rots[1] * rots[0].inv()).magnitude()) > 2 * w.options.continuation_step_rad:
+                solved, iters = w.continuation(idx, R, X, R_prev)
+            else:
+                solved = w.solve(idx, R, w.carry(idx, X, R_prev, R))
+                iters = solved.result.iterations
+        paths = _flag_all(w.assemble(idx, pose, R, solved, iters), prev, pose, w.options)
+        mp_ = MusclePaths(pose=pose, anatomy_id=w.anatomy.identifier, paths=tuple(paths),
+                          wall_time_s=time.perf_counter() - t0, warnings=w.pose_warnings(idx, R, paths))
+        out.append(mp_)
+        X, R_prev, prev = solved.result.nodes, R, mp_
+        if tick is not None:
+            tick(1)
+    return out
+
+
+def _sweep_block(w: Wrapper, job: tuple[list[int], list[Pose]]) -> list[MusclePaths]:
+    """Pool job ``(segment positions, poses)`` with the Wrapper as the shared state."""
+    idx, poses = job
+    return _sweep(w, idx, poses)
+
+
+class _Bar:
+    """A :func:`shoulder_drake._log.progress` bar advanced from callbacks (pool results arrive
+    by callback, not by iterating)."""
+
+    def __init__(self, total: int, show: bool):
+        self._it = iter(_progress(range(total), total=total, desc="wrapping", logger=log)) if show else iter(())
+        next(self._it, None)  # starts the bar at 0
+
+    def advance(self, k: int) -> None:
+        for _ in range(k):
+            next(self._it, None)
+
+    def close(self) -> None:
+        close = getattr(self._it, "close", None)
+        if close is not None:
+            close()
+
+
+def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | str | None = None,
+              options: WrapOptions | None = None, processes: int = 1, progress: bool | None = None
+              ) -> list[MusclePaths]:
+    """Wrapped paths for a sequence of poses, warm-started from neighbours.
+
+    Parameters
+    ----------
+    anatomy : Anatomy
+    poses : sequence of Pose
+        Neighbouring poses should be close (a sweep); far jumps fall back
+        to continuation.
+    muscles : iterable of str or comma-separated str, optional
+        Segment ids (default all, in table order).
+    options : WrapOptions, optional
+    processes : int
+        Worker processes (blocks of ``anchor_every`` poses are shared out;
+        results do not depend on this number).
+    progress : bool, optional
+        Show a progress bar over the poses (default: when more than 20
+        poses); it appears only while the package logger shows INFO.
+
+    Returns
+    -------
+    list of MusclePaths, one per pose, in order.
+    """
+    poses = list(poses)
+    for i, p in enumerate(poses):
+        if not isinstance(p, Pose):
+            raise InputError(f"poses[{i}] must be a shoulder_drake.Pose, given {type(p).__name__}.")
+    if not poses:
+        return []
+    processes = int(positive("processes", processes))
+    w = get_wrapper(anatomy, options)
+    idx = w.indices(muscles)
+    w.rest_nodes(idx)  # solved (or loaded) once here, then shared by every block and worker
+    n = w.options.anchor_every
+    blocks = [poses[s:s + n] for s in range(0, len(poses), n)]
+    bar = _Bar(len(poses), len(poses) > 20 if progress is None else bool(progress))
+    try:
+        if processes == 1 or len(blocks) == 1:
+            # In this process the bar can move pose by pose.
+            results = [_sweep(w, idx, b, bar.advance) for b in blocks]
+        else:
+            results = map_jobs(_sweep_block, [(idx, b) for b in blocks], state=w, processes=processes,
+                               on_result=lambda i, r: bar.advance(len(r)))
+    finally:
+        bar.close()
+    flat = [mp_ for block in results for mp_ in block]
+    # Flag route events across block boundaries too.
+    for i in range(n, len(flat), n):
+        flat[i] = dataclasses.replace(flat[i], paths=tuple(_flag_all(list(flat[i].paths), flat[i - 1],
+                                                                     flat[i].pose, w.options)))
+    return flat
+
+
+__all__ = ["wrap", "wrap_many", "flag_route_events"]

@@ -1,0 +1,420 @@
+"""The prepared wrapping model of one anatomy: :class:`Wrapper` and :func:`get_wrapper`.
+
+A :class:`Wrapper` holds the distance fields of the two wrapping bodies,
+the attachments, the node count of every segment and the rest routes, and
+offers the building blocks the sweeps (:mod:`.sweep`) and the checks
+(:mod:`.validation`) share: :meth:`Wrapper.solve` (one batched solve at a
+humerus orientation), :meth:`Wrapper.carry` (warm start after a rotation),
+:meth:`Wrapper.continuation` (from rest to any pose) and
+:meth:`Wrapper.assemble` (solver output -> :class:`MusclePath`).
+
+Route control.  The thesis's initial string direction at each insertion
+decides which side of the bones a path goes round: the cold start at the
+rest pose is a quadratic curve leaving the insertion along that direction
+and ending at the origin, which the solver then pulls taut.  Any other pose
+is reached by *continuation*: the humerus is turned from rest to the target
+along the shortest rotation (slerp) in steps of at most
+``WrapOptions.continuation_step_rad``, each step warm-started from the
+previous one.  The rest routes are solved once per anatomy and options and
+kept in the package cache (``rest_routes/rest_<key>.npz``).
+
+Line of action and moment arm (SPEC §2).  Walking from the insertion, the
+last node in contact with the humerus (the insertion itself if none) is the
+exit point r; the line of action u points from it to the next node.  Free
+nodes of the discrete optimum are collinear, so u is the direction of the
+free span.  The moment arm vector is m = r x u (J, about the joint centre):
+the moment of a unit tension on the humerus, positive components meaning
+the muscle drives the joint in the + direction of that motion axis.  For a
+shortest path this equals -dL/dtheta about the same axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Iterable
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from .. import _cache
+from .._checks import id_list, readonly
+from ..anatomy.frames import Pose
+from ..anatomy.model import Anatomy
+from ..errors import InputError
+from .distance import DistanceField, build_field
+from .solver import BodyEval, Chain, Solved, solve_strings
+from .types import BODY_NAMES, MusclePath, WrapOptions
+
+#: Bumped whenever the rest-route construction changes, so old cache entries are ignored.
+REST_VERSION = 1
+
+
+class Wrapper:
+    """Prepared wrapping model of an anatomy (fields, node counts, rest routes).
+
+    Build once and reuse; :func:`wrap` and :func:`wrap_many` keep one per
+    anatomy and options (:func:`get_wrapper`).  A Wrapper pickles (its
+    fields travel with it, ~65 MB), so it can be the shared state of a
+    process pool under any start method.
+
+    Parameters
+    ----------
+    anatomy : Anatomy
+    options : WrapOptions, optional
+    use_cache : bool
+        Load the fields and rest routes from the package cache (and save them there).
+
+    Attributes
+    ----------
+    anatomy : Anatomy
+    options : WrapOptions
+    fields : (DistanceField, DistanceField)
+        Humerus (in H) and scapula without acromion and coracoid (in J).
+    ids : tuple of str
+        Segment ids, in table order; ``idx`` arguments index into it.
+    A_H : (K, 3) float, m
+        Insertions in H.
+    B_J : (K, 3) float, m
+        Origins in J.
+    d_H : (K, 3) float
+        Initial string directions at the insertions, in H.
+    origin_holes : (K, 3) float, m
+        Scapular origins (NaN rows for others): centres of the clearance balls.
+    counts : (K,) int
+        Interior nodes of each segment.
+    """
+
+    def __init__(self, anatomy: Anatomy, options: WrapOptions | None = None, use_cache: bool = True):
+        self.anatomy = anatomy
+        self.options = options or WrapOptions()
+        self.use_cache = use_cache
+        self.fields: tuple[DistanceField, DistanceField] = (
+            build_field(anatomy.humerus, (), use_cache=use_cache),
+            build_field(anatomy.scapula, anatomy.scapula.exclusions, use_cache=use_cache),
+        )
+        self.ids = anatomy.muscle_ids
+        self.A_H = np.array([m.p_H_insertion for m in anatomy.muscles])
+        self.B_J = np.array([m.p_J_origin for m in anatomy.muscles])
+        self.d_H = np.array([m.initial_direction for m in anatomy.muscles])
+        self.origin_holes = np.array([m.p_J_origin if m.origin_body == "scapula" else np.full(3, np.nan)
+                                      for m in anatomy.muscles])
+        init = [self._initial_curve(k, n_eval=200) for k in range(len(self.ids))]
+        o = self.options
+        self.counts = np.array([
+            int(np.clip(math.ceil(np.linalg.norm(np.diff(c, axis=0), axis=1).sum() / o.node_spacing_m),
+                        o.min_nodes, o.max_nodes))
+            for c in init
+        ])
+        self._rest: dict[str, np.ndarray] = {}
+
+    # -- geometry helpers ---------------------------------------------------
+    def _initial_curve(self, k: int, n_eval: int) -> np.ndarray:
+        A, B, d = self.A_H[k], self.B_J[k], self.d_H[k]
+        W = A + 0.5 * np.linalg.norm(B - A) * d
+        t = np.linspace(0.0, 1.0, n_eval)[:, None]
+        return (1 - t) ** 2 * A + 2 * t * (1 - t) * W + t ** 2 * B
+
+    def bodies(self, R_JH: np.ndarray) -> tuple[BodyEval, BodyEval]:
+        """Evaluators of the humerus (turned by ``R_JH``, (3, 3)) and the scapula, in J.
+
+        Each maps points (m, 3) in J to (phi (m,), gradient (m, 3) in J),
+        phi offset by ``options.skin_m``.
+        """
+        fh, fs = self.fields
+
+        skin = self.options.skin_m
+
+        def humerus(X: np.ndarray):
+            phi, g = fh.evaluate(X @ R_JH)  # X_H = R^T X_J, rows: X @ R
+            return phi - skin, g @ R_JH.T
+
+        def scapula(X: np.ndarray):
+            phi, g = fs.evaluate(X)
+            return phi - skin, g
+
+        return (humerus, scapula)
+
+    def indices(self, muscles: Iterable[str] | str | None) -> list[int]:
+        """Positions in ``ids`` of the selected segments (None: all, in table order).
+
+        Raises
+        ------
+        InputError
+            For an unknown id (the message lists the known ones) or an empty selection.
+        """
+        if muscles is None:
+            return list(range(len(self.ids)))
+        chosen = id_list("muscles", muscles)
+        for m in chosen:
+            if m not in self.ids:
+                raise InputError(f"unknown muscle id {m!r}; known ids are {list(self.ids)}.")
+        if not chosen:
+            raise InputError(f"muscles must name at least one segment, given an empty selection ({muscles!r}).")
+        return [self.ids.index(m) for m in chosen]
+
+    # -- solving ------------------------------------------------------------
+    def solve(self, idx: list[int], R_JH: np.ndarray, X0: np.ndarray) -> Solved:
+        """One batched solve of the segments ``idx`` at humerus orientation ``R_JH`` (3, 3).
+
+        Parameters
+        ----------
+        idx : list of int
+            Segment positions in ``ids``.
+        R_JH : (3, 3) float
+        X0 : (M, 3) float, m
+            Initial interior nodes in J, stacked in the order of ``idx``.
+
+        Returns
+        -------
+        Solved
+        """
+        chain = Chain.from_counts(self.counts[idx])
+        A = self.A_H[idx] @ R_JH.T
+        B = self.B_J[idx]
+        holes = [(1, self.origin_holes[idx], self.options.origin_clearance_m)] \
+            if self.options.origin_clearance_m > 0 else []
+        res = solve_strings(chain, X0, A, B, self.bodies(R_JH), self.options.solver, holes)
+        return Solved(chain, A, B, res)
+
+    def rest_key(self) -> str:
+        """Content key of the rest routes: fields, options, attachments, directions and node counts."""
+        return _cache.content_key("rest_routes", REST_VERSION, self.fields[0].key, self.fields[1].key,
+                                  dataclasses.astuple(self.options), self.ids, self.A_H, self.B_J, self.d_H,
+                                  self.origin_holes, self.counts)
+
+    def _rest_check(self, z: dict[str, np.ndarray]) -> None:
+        """``check`` of a cached rest-route entry: every segment, (counts[k], 3), finite."""
+        if set(z) != set(self.ids):
+            raise ValueError(f"holds segments {sorted(z)}, expected {sorted(self.ids)}")
+        for k, mid in enumerate(self.ids):
+            if z[mid].shape != (int(self.counts[k]), 3):
+                raise ValueError(f"{mid} has shape {z[mid].shape}, expected {(int(self.counts[k]), 3)}")
+            if not np.all(np.isfinite(z[mid])):
+                raise ValueError(f"{mid} holds non-finite values")
+
+    def rest_nodes(self, idx: list[int]) -> np.ndarray:
+        """Interior nodes at the rest pose (cold start along the initial directions), stacked.
+
+        The rest routes of all segments are solved once and kept in the
+        package cache (``rest_routes/rest_<key>.npz``, see :meth:`rest_key`).
+
+        Returns
+        -------
+        (M, 3) float, m
+        """
+        if not self._rest and self.use_cache:
+            rel = f"rest_routes/rest_{self.rest_key()}.npz"
+            z = _cache.load_arrays(rel, check=self._rest_check)
+            if z is not None:
+                self._rest = z
+            else:
+                self._solve_rest(list(range(len(self.ids))))
+                _cache.save_arrays(rel, self._rest)
+        self._solve_rest([k for k in idx if self.ids[k] not in self._rest])
+        return np.concatenate([self._rest[self.ids[k]] for k in idx])
+
+    def _solve_rest(self, missing: list[int]) -> None:
+        if missing:
+            X0 = np.concatenate([self._initial_curve(k, self.counts[k] + 2)[1:-1] for k in missing])
+            chain, _, _, res = self.solve(missing, np.eye(3), X0)
+            for j, k in enumerate(missing):
+                self._rest[self.ids[k]] = res.nodes[chain.start[j]:chain.start[j] + chain.counts[j]].copy()
+
+    def carry(self, idx: list[int], X: np.ndarray, R_from: np.ndarray, R_to: np.ndarray) -> np.ndarray:
+        """Warm start for ``R_to`` from nodes ``X`` (M, 3) solved at ``R_from``.
+
+        Nodes up to the last humerus contact move with the humerus; later
+        nodes blend back to staying fixed.
+        """
+        chain = Chain.from_counts(self.counts[idx])
+        phi_h, _ = self.bodies(R_from)[0](X)
+        dR = R_to @ R_from.T
+        Y = X.copy()
+        for j in range(len(idx)):
+            s, n = chain.start[j], chain.counts[j]
+            touch = np.flatnonzero(phi_h[s:s + n] < 1e-3)
+            last = touch.max() + 1 if len(touch) else 0
+            # Nodes before the exit ride with the bone; later nodes blend back to fixed.
+            w = np.ones(n)
+            w[last:] = np.linspace(1.0, 0.0, n - last + 2)[1:-1] if n > last else w[last:]
+            rot = X[s:s + n] @ dR.T
+            Y[s:s + n] = w[:, None] * rot + (1 - w[:, None]) * X[s:s + n]
+        return Y
+
+    def continuation(self, idx: list[int], R_target: np.ndarray, X_start: np.ndarray | None = None,
+                     R_start: np.ndarray | None = None) -> tuple[Solved, np.ndarray]:
+        """Solve at ``R_target`` by stepping from ``R_start`` (default rest) with warm starts.
+
+        Returns
+        -------
+        solved : Solved
+            The solve at ``R_target``.
+        iterations : (K,) int
+            Solver iterations summed over the steps.
+        """
+        R0 = np.eye(3) if R_start is None else R_start
+        X = self.rest_nodes(idx) if X_start is None else X_start
+        rots = Rotation.from_matrix(np.stack([R0, R_target]))
+        angle = float((rots[1] * rots[0].inv()).magnitude())
+        n_steps = max(1, math.ceil(angle / self.options.continuation_step_rad))
+        slerp = Slerp([0.0, 1.0], rots)
+        R_prev = R0
+        result = None
+        iters = np.zeros(len(idx), np.int64)
+        for t in np.linspace(0.0, 1.0, n_steps + 1)[1:]:
+            R = slerp([t]).as_matrix()[0] if t < 1.0 else R_target
+            X = self.carry(idx, X, R_prev, R)
+            result = self.solve(idx, R, X)
+            X = result.result.nodes
+            iters += result.result.iterations
+            R_prev = R
+        assert result is not None  # n_steps >= 1
+        return result, iters
+
+    def assemble(self, idx: list[int], pose: Pose, R_JH: np.ndarray, solved: Solved,
+                 iterations: np.ndarray) -> list[MusclePath]:
+        """The :class:`MusclePath` of each solved segment (no route events: see :mod:`.sweep`).
+
+        Parameters
+        ----------
+        idx : list of int
+        pose : Pose
+            Supplies the motion axes the moment arms are projected on.
+        R_JH : (3, 3) float
+            The humerus orientation ``solved`` was solved at.
+        solved : Solved
+        iterations : (K,) int
+        """
+        chain, A, B, res = solved
+        axes = pose.motion_axes.matrix
+        tol = self.options.contact_tol_m
+        humerus = self.bodies(R_JH)[0]
+        per = []
+        for j, k in enumerate(idx):
+            s, n = chain.start[j], chain.counts[j]
+            nodes = res.nodes[s:s + n]
+            pts = np.vstack([A[j], nodes, B[j]])
+            phi = res.phi[s:s + n]
+            touch = phi < tol
+            hum = np.flatnonzero(touch[:, 0])
+            e = hum.max() + 1 if len(hum) else 0  # index in pts of the last humerus contact
+            any_touch = np.r_[False, touch.any(axis=1), True]
+            q = e + 1 + int(np.argmax(any_touch[e + 1:]))  # far end of the free span
+            per.append((pts, phi, touch, e, q))
+        exits = _exit_lines(humerus, [(p[0], p[3], p[4]) for p in per])
+        out = []
+        for j, k in enumerate(idx):
+            pts, phi, touch, e, q = per[j]
+            r, u = exits[j]
+            m = np.cross(r, u)
+            n = len(phi)
+            bodies_i = [BODY_NAMES[b] for i in range(n) for b in range(2) if touch[i, b]]
+            cpts = np.array([pts[i + 1] for i in range(n) for b in range(2) if touch[i, b]]).reshape(-1, 3)
+            out.append(MusclePath(
+                id=self.ids[k], points=readonly(pts), length_m=float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
+                contact_points=readonly(cpts), contact_bodies=tuple(bodies_i), exit_point_m=readonly(r),
+                line_of_action=readonly(u), moment_arm_vector_m=readonly(m), moment_arms_m=readonly(axes @ m),
+                min_clearance_m=float(phi.min()), converged=bool(res.converged[j]),
+                iterations=int(iterations[j]),
+            ))
+        return out
+
+    def pose_warnings(self, idx: list[int], R_JH: np.ndarray, paths: list[MusclePath]) -> tuple[str, ...]:
+        """Attachments that lie inside the other bone at ``R_JH``, and unconverged paths."""
+        hum, sca = self.bodies(R_JH)
+        out = []
+        ins = self.A_H[idx] @ R_JH.T
+        org = self.B_J[idx]
+        d_ins_s, _ = sca(ins)
+        d_org_h, _ = hum(org)
+        for j, k in enumerate(idx):
+            if d_ins_s[j] < -1e-3:
+                out.append(f"{self.ids[k]}: insertion lies {-d_ins_s[j] * 1e3:.1f} mm inside the scapula at this pose")
+            if d_org_h[j] < -1e-3:
+                out.append(f"{self.ids[k]}: origin lies {-d_org_h[j] * 1e3:.1f} mm inside the humerus at this pose")
+        out += [f"{p.id}: path did not converge" for p in paths if not p.converged]
+        return tuple(out)
+
+
+def _exit_lines(humerus, items, samples: int = 17) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Exit point r and line of action u for each path.
+
+    ``items`` holds (points, e, q): the polyline, the index of its last node
+    on the humerus (0 = the insertion, no contact) and the far end of the
+    free span that follows.  With contact, the discrete exit node is off the
+    true tangent point by up to a node spacing, which would make u jump by
+    ~h * curvature whenever the contact set gains or loses a node.  So the
+    tangent point T is located on the humerus surface between the exit
+    node's neighbours: points on that chord are projected onto the surface
+    (Newton steps on the distance field) and T is where the direction to
+    the free span's far end Q becomes tangent, grad phi(T) . (Q - T) = 0
+    (bracketed on samples, then refined by secant steps).  u = (Q - T)/|Q - T|.
+    """
+    out: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(items)
+    todo = []
+    for j, (pts, e, q) in enumerate(items):
+        if e == 0:
+            u = pts[1] - pts[0]
+            out[j] = (pts[0], u / np.linalg.norm(u))
+        else:
+            todo.append(j)
+    if todo:
+        P0 = np.array([items[j][0][items[j][1] - 1] for j in todo])
+        P1 = np.array([items[j][0][min(items[j][1] + 1, items[j][2])] for j in todo])
+        Q = np.array([items[j][0][items[j][2]] for j in todo])
+        s = np.linspace(0.0, 1.0, samples)
+
+        def tangency(sv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            # sv (T, S) -> surface points (T, S, 3) and g (T, S)
+            X = P0[:, None] + sv[..., None] * (P1 - P0)[:, None]
+            flat = X.reshape(-1, 3)
+            for _ in range(3):
+                ph, gr = humerus(flat)
+                flat = flat - (ph / np.maximum((gr * gr).sum(1), 1e-12))[:, None] * gr
+            ph, gr = humerus(flat)
+            X = flat.reshape(X.shape)
+            d = Q[:, None] - X
+            g = (gr.reshape(X.shape) * d).sum(-1) / np.maximum(np.linalg.norm(d, axis=-1), 1e-12)
+            return X, g
+
+        S = np.tile(s, (len(todo), 1))
+        X, g = tangency(S)
+        # Last sample where the direction to Q still points into the surface (g <= 0).
+        neg = g <= 0.0
+        lo = np.where(neg.any(1), samples - 1 - np.argmax(neg[:, ::-1], axis=1), 0)
+        lo = np.minimum(lo, samples - 2)
+        a, b = s[lo], s[lo + 1]
+        ga, gb = g[np.arange(len(todo)), lo], g[np.arange(len(todo)), lo + 1]
+        bracketed = (ga <= 0) & (gb > 0)
+        for _ in range(4):
+            c = np.where(bracketed, a - ga * (b - a) / np.where(gb - ga == 0, 1.0, gb - ga), a)
+            c = np.clip(c, np.minimum(a, b), np.maximum(a, b))
+            _, gc = tangency(c[:, None])
+            gc = gc[:, 0]
+            left = gc <= 0
+            a, ga = np.where(left, c, a), np.where(left, gc, ga)
+            b, gb = np.where(left, b, c), np.where(left, gb, gc)
+        T, _ = tangency(np.where(bracketed, 0.5 * (a + b), 0.5)[:, None])
+        T = T[:, 0]
+        for i, j in enumerate(todo):
+            pts, e, q = items[j]
+            r = T[i] if bracketed[i] else pts[e]
+            u = Q[i] - r
+            out[j] = (r, u / np.linalg.norm(u))
+    return out  # type: ignore[return-value]
+
+
+_WRAPPERS: dict[tuple, Wrapper] = {}
+
+
+def get_wrapper(anatomy: Anatomy, options: WrapOptions | None = None) -> Wrapper:
+    """The (cached, per process) :class:`Wrapper` of an anatomy and options."""
+    o = options or WrapOptions()
+    key = (anatomy.identifier, id(anatomy), o)
+    if key not in _WRAPPERS:
+        _WRAPPERS[key] = Wrapper(anatomy, o)
+    return _WRAPPERS[key]
+
+
+__all__ = ["Wrapper", "get_wrapper", "REST_VERSION"]

@@ -12,7 +12,7 @@ from .anatomy import (
     read_muscle_table, rhythm_rotation, thorax_to_joint,
 )
 from .contact import ArticularParameters
-from .errors import InputError, ModelError, ShoulderDrakeError, SolverError
+from .errors import InputError, ModelError, RegistrationError, ShoulderDrakeError, SolverError
 from .forces import (
     METHODS, ASFEParameters, ForceProblem, ForceSolution, Load, RatioCriterion, arm_weight, force_at, solve_forces,
     thorax_load, torque,
@@ -23,7 +23,7 @@ from .wrapping import MusclePath, MusclePaths, WrapOptions, moment_arm_identity,
 __all__ = [
     "__version__", "Anatomy", "BoneMesh", "Glenoid", "MotionAxes", "MuscleSegment", "Pose", "Registration",
     "load_anatomy", "read_muscle_table", "rhythm_rotation", "thorax_to_joint",
-    "ShoulderDrakeError", "InputError", "ModelError", "SolverError",
+    "ShoulderDrakeError", "InputError", "ModelError", "RegistrationError", "SolverError",
     "MusclePath", "MusclePaths", "WrapOptions", "wrap", "wrap_many", "moment_arm_identity",
     "METHODS", "ASFEParameters", "ForceProblem", "ForceSolution", "Load", "RatioCriterion", "arm_weight", "force_at",
     "solve_forces", "thorax_load", "torque", "ArticularParameters", "elevation_study", "ElevationStudy", "StudyRow",

@@ -33,6 +33,21 @@ class _Formatter(logging.Formatter):
         return msg
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is at the time (tests and tools swap it)."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property  # type: ignore[override]
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 _HANDLER: logging.Handler | None = None
 
 
@@ -44,7 +59,7 @@ def configure(verbosity: int = 0) -> None:
     global _HANDLER
     level = {-1: logging.ERROR, 0: logging.INFO}.get(verbosity, logging.DEBUG if verbosity > 0 else logging.ERROR)
     if _HANDLER is None:
-        _HANDLER = logging.StreamHandler(sys.stderr)
+        _HANDLER = _StderrHandler()
         _HANDLER.setFormatter(_Formatter())
     for name in (ROOT, "drake"):
         lg = logging.getLogger(name)

@@ -80,9 +80,15 @@ def _add_anatomy_args(p: argparse.ArgumentParser) -> None:
 def _anatomy(args: argparse.Namespace):
     from .anatomy import load_anatomy
 
-    kw = {"allow_poor_registration": True} if args.accept_poor_registration else {}
-    return load_anatomy(args.humerus_mesh, args.scapula_mesh, args.muscle_table,
-                        scapula_joint_center=args.scapula_joint_center_m, **kw)
+    from .errors import RegistrationError
+
+    try:
+        return load_anatomy(args.humerus_mesh, args.scapula_mesh, args.muscle_table,
+                            scapula_joint_center=args.scapula_joint_center_m,
+                            allow_poor_registration=bool(args.accept_poor_registration))
+    except RegistrationError as exc:
+        msg = str(exc).replace("pass allow_poor_registration=True", "pass --accept-poor-registration")
+        raise RegistrationError(msg) from None
 
 
 def _add_pose_args(p: argparse.ArgumentParser) -> None:
@@ -102,11 +108,16 @@ def _pose(args: argparse.Namespace):
                       ("--axial-deg", frames.AXIAL_RANGE)):
         value = getattr(args, name[2:].replace("-", "_"))
         deg.append(_finite(name, value, math.degrees(rng[0]), math.degrees(rng[1]), " deg"))
-    try:
-        return frames.Pose.from_degrees(*deg)
-    except InputError as exc:  # the remaining rules (coupled angles near rest) are the library's
-        raise InputError(f"pose (plane {deg[0]:g} deg, elevation {deg[1]:g} deg, axial {deg[2]:g} deg) is not "
-                         f"supported: {exc}") from None
+    # Near rest the plane of elevation also turns the humerus about its long axis (Pose Notes):
+    # the axial limit applies to axial + w * plane.  Checked here too, to say it in degrees.
+    w = max(0.0, 1.0 - math.radians(deg[1]) / frames.AXIAL_COUPLING_ELEVATION)
+    eff, (lo, hi) = deg[2] + w * deg[0], (math.degrees(a) for a in frames.AXIAL_RANGE)
+    if not lo - 1e-9 <= eff <= hi + 1e-9:
+        raise InputError(f"pose (plane {deg[0]:g} deg, elevation {deg[1]:g} deg, axial {deg[2]:g} deg) turns the "
+                         f"humerus {eff:g} deg about its long axis (axial + {w:.2f} x plane below "
+                         f"{math.degrees(frames.AXIAL_COUPLING_ELEVATION):g} deg elevation); allowed {lo:g}..{hi:g} "
+                         "deg.")
+    return frames.Pose.from_degrees(*deg)
 
 
 def _add_what_if_args(p: argparse.ArgumentParser, hand_load: bool = True) -> None:
@@ -185,10 +196,10 @@ def _pose_deg(pose) -> dict:
 # -- commands -----------------------------------------------------------------
 
 def cmd_anatomy(args: argparse.Namespace) -> int:
-    from .report import anatomy_report, print_anatomy
+    from .report import print_anatomy
 
     t0 = time.perf_counter()
-    rep = anatomy_report(_anatomy(args))
+    rep = _anatomy(args).to_dict()
     rep["wall_time_s"] = time.perf_counter() - t0
     _print_json(rep) if args.json else print_anatomy(rep)
     return 0

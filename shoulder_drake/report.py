@@ -12,44 +12,6 @@ from pathlib import Path
 import numpy as np
 
 
-def anatomy_report(a) -> dict:
-    """JSON-ready summary of an anatomy (the ``anatomy --json`` schema)."""
-    to_dict = getattr(a, "to_dict", None)
-    if to_dict is not None:
-        return to_dict()
-    from ._json import jsonable
-    from ._version import __version__
-
-    reg, g = a.registration, a.glenoid
-    return jsonable({
-        "version": __version__,
-        "anatomy": a.identifier,
-        "head_center_m": a.head_center_m,
-        "head_radius_m": a.head_radius_m,
-        "humerus_length_m": reg.humerus_length_m,
-        "registration": {
-            "humerus_rms_m": reg.humerus_rms_m, "scapula_rms_m": reg.scapula_rms_m, "scale": reg.scale,
-            "humerus_axis_tilt_rad": reg.humerus_axis_tilt_rad,
-            "points": [{"id": r.id, "kind": r.kind, "body": r.body, "distance_m": r.distance_m}
-                       for r in reg.residuals],
-        },
-        "glenoid": {
-            "center_m": g.center_m, "normal": g.normal, "superior": g.superior, "anterior": g.anterior,
-            "height_m": g.height_m, "width_m": g.width_m, "bone_center_m": g.bone_center_m,
-            "mesh_center_m": g.mesh_center_m, "mesh_offset_m": g.mesh_offset_m, "clearance_m": g.clearance_m,
-            "version_rad": g.version_rad, "inclination_rad": g.inclination_rad, "rim_outline_m": g.rim_outline_m,
-        },
-        "muscles": [
-            {"id": m.id, "name": m.name, "muscle": m.muscle, "group": m.group, "pcsa_m2": m.pcsa_m2,
-             "fmax_N": m.fmax_N, "origin_m": m.p_J_origin, "insertion_m": m.p_H_insertion,
-             "origin_body": m.origin_body, "insertion_body": m.insertion_body,
-             "snap_distance_m": m.snap_distance_m, "origin_snap_m": m.origin_snap_m,
-             "insertion_snap_m": m.insertion_snap_m, "initial_direction": m.initial_direction}
-            for m in a.muscles
-        ],
-    })
-
-
 def print_anatomy(rep: dict) -> None:
     reg, g = rep["registration"], rep["glenoid"]
     print(f"anatomy {rep['anatomy']} (shoulder_drake {rep['version']})")
@@ -62,6 +24,9 @@ def print_anatomy(rep: dict) -> None:
           f"{np.round(g['normal'], 3).tolist()}, version {np.degrees(g['version_rad']):+.1f} deg, inclination "
           f"{np.degrees(g['inclination_rad']):+.1f} deg; bony glenoid {g['mesh_offset_m'] * 1e3:.1f} mm from the "
           f"head centre, articular centre {np.round(np.array(g['center_m']) * 1e3, 1).tolist()} mm")
+    if reg.get("gate_skipped"):
+        for p in reg["problems"]:
+            print(f"warning (registration gate skipped): {p}")
     print()
     print(f"{'id':6} {'group':12} {'PCSA mm2':>8} {'Fmax N':>7}  {'insertion (H) mm':>22} {'on':8} "
           f"{'origin (J) mm':>24} {'on':9} {'snap mm':>7}")
@@ -160,5 +125,5 @@ def print_view(scene, url: str) -> None:
           f"0-{PRESSURE_SCALE_PA * 1e-6:g} MPa; black: joint reaction (1 mm per 20 N)", flush=True)
 
 
-__all__ = ["anatomy_report", "print_anatomy", "print_paths", "print_forces", "print_equilibrium",
+__all__ = ["print_anatomy", "print_paths", "print_forces", "print_equilibrium",
            "print_stability_ratios", "print_elevation", "print_view"]

@@ -87,6 +87,42 @@ class Anatomy:
     def pcsa_m2(self) -> np.ndarray:
         return np.array([m.pcsa_m2 for m in self.muscles])
 
+    def to_dict(self) -> dict:
+        """JSON-ready summary (the ``anatomy --json`` schema): head, registration, glenoid, muscles."""
+        from .._json import jsonable
+        from .._version import __version__
+
+        reg, g = self.registration, self.glenoid
+        return jsonable({
+            "version": __version__,
+            "anatomy": self.identifier,
+            "head_center_m": self.head_center_m,
+            "head_radius_m": self.head_radius_m,
+            "humerus_length_m": reg.humerus_length_m,
+            "registration": {
+                "humerus_rms_m": reg.humerus_rms_m, "scapula_rms_m": reg.scapula_rms_m, "scale": reg.scale,
+                "humerus_axis_tilt_rad": reg.humerus_axis_tilt_rad, "problems": list(reg.problems),
+                "gate_skipped": reg.gate_skipped,
+                "points": [{"id": r.id, "kind": r.kind, "body": r.body, "distance_m": r.distance_m}
+                           for r in reg.residuals],
+            },
+            "glenoid": {
+                "center_m": g.center_m, "normal": g.normal, "superior": g.superior, "anterior": g.anterior,
+                "height_m": g.height_m, "width_m": g.width_m, "bone_center_m": g.bone_center_m,
+                "mesh_center_m": g.mesh_center_m, "mesh_offset_m": g.mesh_offset_m, "clearance_m": g.clearance_m,
+                "version_rad": g.version_rad, "inclination_rad": g.inclination_rad,
+                "rim_outline_m": g.rim_outline_m,
+            },
+            "muscles": [
+                {"id": m.id, "name": m.name, "muscle": m.muscle, "group": m.group, "pcsa_m2": m.pcsa_m2,
+                 "fmax_N": m.fmax_N, "origin_m": m.p_J_origin, "insertion_m": m.p_H_insertion,
+                 "origin_body": m.origin_body, "insertion_body": m.insertion_body,
+                 "snap_distance_m": m.snap_distance_m, "origin_snap_m": m.origin_snap_m,
+                 "insertion_snap_m": m.insertion_snap_m, "initial_direction": m.initial_direction}
+                for m in self.muscles
+            ],
+        })
+
 
 def default_mesh_path(bone: str) -> Path:
     """Path of a packaged default bone mesh (``humerus`` or ``scapula``)."""

@@ -417,6 +417,28 @@ def test_wrap_many_blocks_under_spawn(anatomy, monkeypatch):
         assert [p.route_event for p in a] == [p.route_event for p in b]
 
 
+def test_progress_bar_counts_poses(anatomy, monkeypatch):
+    from shoulder_drake.wrapping import sweep
+
+    bars = []
+
+    def fake_progress(iterable, *, total, desc, logger):
+        bars.append([total, 0])
+        for x in iterable:
+            yield x
+            bars[-1][1] += 1  # resumed only when the bar is advanced
+
+    monkeypatch.setattr(sweep, "_progress", fake_progress)
+    poses = [sd.Pose.from_degrees(0, e, 0) for e in (0, 2, 4)]
+    opts = sd.WrapOptions(anchor_every=2)
+    for processes in (1, 2):
+        sd.wrap_many(anatomy, poses, muscles="SSP1", options=opts, processes=processes, progress=True)
+    assert bars == [[3, 3], [3, 3]]
+    sd.wrap_many(anatomy, poses, muscles="SSP1", options=opts)  # 20 poses or fewer: no bar by default
+    sd.wrap_many(anatomy, poses * 7, muscles="SSP1", options=opts, progress=False)
+    assert len(bars) == 2
+
+
 def _fake_pbsv(monkeypatch, info_for):
     """Make LAPACK's pbsv report ``info_for(n_unknowns)`` (0 = fine) after solving."""
     real = solver_mod._pbsv

@@ -1,4 +1,4 @@
-"""Wrapping benchmark (``shoulder-drake bench wrapping``): prints the issue's figures."""
+"""Wrapping benchmark: the timings ``shoulder-drake bench wrapping`` reports (returned as a dict)."""
 
 from __future__ import annotations
 

@@ -1,11 +1,29 @@
-"""Contact stage (in progress): articular meshes and the hydroelastic plant."""
+"""Contact stage: articular meshes, the hydroelastic plant, equilibrium, stability ratios, caches."""
 
 from __future__ import annotations
 
+import json
+import logging
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from shoulder_drake.contact import ArticularParameters, build_articular, foundation_modulus
+from shoulder_drake.contact._newton import newton_broyden
+from shoulder_drake.contact.equilibrium import STATUSES, solve_equilibrium
+from shoulder_drake.contact.plant import build_plant
+from shoulder_drake.contact.stability import (
+    StabilityRatios, contact_criterion, displacement_ratio, force_ratio, stability_ratios, stability_table,
+)
+from shoulder_drake.errors import InputError
 
 
 def test_foundation_modulus():
@@ -38,11 +56,13 @@ def test_no_labrum_and_defect_remove_material(anatomy):
     assert len(defect.cartilage.tets) < len(full.cartilage.tets)
 
 
-def test_plant_contact_force_pushes_the_head_out(anatomy):
-    pytest.importorskip("pydrake")
-    from shoulder_drake.contact.plant import build_plant
+@pytest.fixture(scope="module")
+def plant(anatomy):
+    return build_plant(anatomy)
 
-    cp = build_plant(anatomy)
+
+def test_plant_contact_force_pushes_the_head_out(plant):
+    cp = plant
     n = cp.articular.normal
     forces = []
     for depth in (0.02e-3, 0.05e-3, 0.1e-3):
@@ -56,17 +76,7 @@ def test_plant_contact_force_pushes_the_head_out(anatomy):
     assert np.allclose(F, 0.0) and not infos
 
 
-@pytest.fixture(scope="module")
-def plant(anatomy):
-    pytest.importorskip("pydrake")
-    from shoulder_drake.contact.plant import build_plant
-
-    return build_plant(anatomy)
-
-
 def test_equilibrium_balances_the_load(plant):
-    from shoulder_drake.contact.equilibrium import solve_equilibrium
-
     n, s = plant.articular.normal, plant.articular.superior
     F = -400 * n + 60 * s
     e = solve_equilibrium(plant, np.eye(3), F)
@@ -79,20 +89,74 @@ def test_equilibrium_balances_the_load(plant):
     assert warm.status == "converged" and warm.evaluations < e.evaluations
 
 
-def test_equilibrium_failures_are_explicit(plant):
-    from shoulder_drake.contact.equilibrium import solve_equilibrium
+def _not_seated(e) -> bool:
+    """Every contact number of an unseated head is NaN (it cannot be plotted as a seat)."""
+    nums = (*e.translation_mm, *e.contact_force_J, e.contact_force_N, e.contact_area_m2, e.mean_pressure_Pa,
+            e.peak_pressure_Pa, *e.center_of_pressure_J)
+    return not e.seated and bool(np.all(np.isnan(nums)))
 
+
+def test_equilibrium_failures_are_explicit(plant):
     n, a = plant.articular.normal, plant.articular.anterior
-    assert solve_equilibrium(plant, np.eye(3), 50 * n).status == "no_contact"  # pulls the head away
+    off = solve_equilibrium(plant, np.eye(3), 50 * n)  # pulls the head away
+    assert off.status == "no_contact" and _not_seated(off) and off.residual_N == pytest.approx(50.0)
+    # Even warm-started at a real seat (the head touches there), no_contact reports no contact.
+    seat = solve_equilibrium(plant, np.eye(3), -400 * n)
+    off = solve_equilibrium(plant, np.eye(3), 50 * n, p0=seat.translation_J)
+    assert off.status == "no_contact" and _not_seated(off)
     e = solve_equilibrium(plant, np.eye(3), -50 * n + 60 * a)  # shear/compression 1.2: beyond any ratio
-    assert e.status in ("dislocated", "not_converged")
+    assert e.status == "dislocated" and _not_seated(e)
+    assert np.isfinite(e.residual_N) and e.residual_N > 10.0  # what is left unbalanced, as a diagnostic
+    short = solve_equilibrium(plant, np.eye(3), -400 * n, max_iterations=1)  # a seat exists, steps ran out
+    assert short.status == "not_converged" and _not_seated(short)
+    assert {off.status, e.status, short.status, seat.status} == set(STATUSES)
+
+
+@pytest.mark.parametrize("F", [[np.inf, 0, 0], [np.nan, -1.0, 0], [-1e200, -1e200, 0], [1.0, 2.0]])
+def test_non_finite_applied_forces_are_refused(plant, F):
+    with pytest.raises(InputError, match="F_applied_J"):
+        solve_equilibrium(plant, np.eye(3), F)
+
+
+def test_an_overflowing_residual_never_converges():
+    def huge(x):  # |r| overflows at the start (the tolerance test alone would pass), r itself after a step
+        with np.errstate(over="ignore"):
+            return np.array([1e308, 1e308]) * (1 + x), None
+
+    res = newton_broyden(huge, np.zeros(2), converged=lambda r: np.linalg.norm(r) <= np.inf, max_iterations=3,
+                         jacobian=np.eye(2))
+    assert not res.converged and res.why == "non_finite" and np.all(np.isfinite(res.J))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=9, max_size=9), st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+def test_newton_broyden_solves_linear_systems(entries, b):
+    """On r = A x - b the forward-difference Jacobian is A, so one full step lands on A^-1 b."""
+    A = np.reshape(entries, (3, 3)) + 4 * np.eye(3)  # diagonally dominant: well conditioned
+    b = np.asarray(b)
+    assume(np.linalg.cond(A) < 50)
+    res = newton_broyden(lambda x: (A @ x - b, None), np.zeros(3), converged=lambda r: np.linalg.norm(r) <= 1e-9,
+                         max_iterations=5, fd_steps=(1e-3,) * 3)
+    assert res.converged and res.iterations <= 2 and res.evaluations <= 4 + 2
+    assert np.allclose(res.x, np.linalg.solve(A, b), atol=1e-8)
+    assert np.allclose(res.J, A, atol=1e-6)
+
+
+def test_equilibrium_to_dict_is_the_cli_report(plant):
+    n, s = plant.articular.normal, plant.articular.superior
+    e = solve_equilibrium(plant, np.eye(3), -400 * n + 60 * s)
+    d = e.to_dict()
+    assert set(d) == {"translation_mm", "contact_force_N", "contact_area_mm2", "mean_pressure_MPa",
+                      "peak_pressure_MPa", "center_of_pressure_m", "residual_N", "status", "iterations",
+                      "rotation_deg", "residual_moment_Nm"}
+    assert list(d["translation_mm"].values()) == list(e.translation_mm)
+    assert d["contact_area_mm2"] == e.contact_area_m2 * 1e6 and d["peak_pressure_MPa"] == e.peak_pressure_Pa * 1e-6
+    assert d["status"] == "converged" and d["iterations"] == e.iterations
+    off = solve_equilibrium(plant, np.eye(3), 50 * n).to_dict()
+    assert json.loads(json.dumps(off, allow_nan=False))["contact_area_mm2"] is None  # strict JSON: NaN -> null
 
 
 def test_stability_ratios_in_the_reference_bands(anatomy, plant):
-    from shoulder_drake.contact.articular import ArticularParameters
-    from shoulder_drake.contact.plant import build_plant
-    from shoulder_drake.contact.stability import stability_ratios
-
     main4 = (0, 90, 180, 270)  # superior, anterior, inferior, posterior
     r = stability_ratios(plant, angles_deg=main4, processes=2)
     sup, ant, inf, post = r.ratios
@@ -105,10 +169,6 @@ def test_stability_ratios_in_the_reference_bands(anatomy, plant):
 
 
 def test_anterior_defects_lower_anterior_stability(anatomy, plant):
-    from shoulder_drake.contact.articular import ArticularParameters
-    from shoulder_drake.contact.plant import build_plant
-    from shoulder_drake.contact.stability import displacement_ratio
-
     intact = displacement_ratio(plant, np.pi / 2)[0]
     gap = displacement_ratio(build_plant(anatomy, ArticularParameters(labrum_gap_deg=(45, 135))), np.pi / 2)[0]
     bone = displacement_ratio(build_plant(anatomy, ArticularParameters(defect_half_width_deg=35,
@@ -118,18 +178,12 @@ def test_anterior_defects_lower_anterior_stability(anatomy, plant):
 
 @pytest.mark.slow
 def test_force_and_displacement_protocols_agree(plant):
-    from shoulder_drake.contact.stability import displacement_ratio, force_ratio
-
     for angle in (0.0, np.pi / 2):
         assert force_ratio(plant, angle) == pytest.approx(displacement_ratio(plant, angle)[0], abs=0.03)
 
 
 def test_version_and_inclination_what_ifs(anatomy, plant):
     """Turning the socket under a fixed load: anteversion lowers anterior stability, superior tilt superior."""
-    from shoulder_drake.contact.articular import ArticularParameters
-    from shoulder_drake.contact.plant import build_plant
-    from shoulder_drake.contact.stability import displacement_ratio
-
     fr = (plant.articular.normal, plant.articular.superior, plant.articular.anterior)
     ant0 = displacement_ratio(plant, np.pi / 2, frame=fr)[0]
     post0 = displacement_ratio(plant, 3 * np.pi / 2, frame=fr)[0]
@@ -146,8 +200,6 @@ def test_damped_simulation_stays_at_the_equilibrium(anatomy, plant):
     from pydrake.multibody.plant import ExternallyAppliedSpatialForce
     from pydrake.systems.analysis import Simulator
 
-    from shoulder_drake.contact.equilibrium import solve_equilibrium
-    from shoulder_drake.contact.plant import build_plant
 
     n, s = plant.articular.normal, plant.articular.superior
     F = -400 * n + 60 * s
@@ -170,7 +222,6 @@ def test_damped_simulation_stays_at_the_equilibrium(anatomy, plant):
 
 def test_contact_limits_drive_the_forces_criterion(anatomy, plant):
     import shoulder_drake as sd
-    from shoulder_drake.contact.stability import contact_criterion
     from shoulder_drake.forces import ForceProblem, arm_weight, solve_qp
 
     crit = contact_criterion(plant)
@@ -182,7 +233,7 @@ def test_contact_limits_drive_the_forces_criterion(anatomy, plant):
 
 def test_free_rotation_equilibrium(anatomy, plant):
     import shoulder_drake as sd
-    from shoulder_drake.contact.equilibrium import MuscleMomentModel, solve_equilibrium, solve_equilibrium_free
+    from shoulder_drake.contact.equilibrium import MuscleMomentModel, solve_equilibrium_free
     from shoulder_drake.forces import ForceProblem, arm_weight, solve_qp
 
     pose = sd.Pose.from_degrees(0, 20, 0)
@@ -219,8 +270,6 @@ def test_pressure_surfaces_integrate_to_the_contact_force(plant):
 
 
 def test_polygon_and_triangle_surfaces_give_the_same_force(anatomy, plant):
-    from shoulder_drake.contact.plant import build_plant
-
     tri = build_plant(anatomy, polygons=False)
     for p in (-1e-4 * plant.articular.normal, -2e-4 * plant.articular.normal + 5e-4 * plant.articular.anterior):
         plant.set_pose(np.eye(3), p)
@@ -230,16 +279,13 @@ def test_polygon_and_triangle_surfaces_give_the_same_force(anatomy, plant):
         assert np.linalg.norm(F_poly - F_tri) <= 1e-6 * np.linalg.norm(F_tri)
 
 
-def test_stability_table_is_cached_and_reproducible(plant, tmp_path):
-    import dataclasses
-
-    from shoulder_drake.contact.stability import stability_ratios, stability_table
-
-    cp = dataclasses.replace(plant, cache_folder=tmp_path)
+def test_stability_table_is_cached_and_reproducible(plant, tmp_path, monkeypatch):
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    cp = plant  # its tables land in the temporary cache
     a = plant.articular
     frame = (a.normal, a.superior, a.anterior)
     first = stability_table(cp, [60.0, 300.0], angles_deg=(0, 90), frame=frame)
-    assert len(list(tmp_path.glob("stability_*.json"))) == 2
+    assert len(list((tmp_path / "stability").glob("row_*.json"))) == 2
     again = stability_table(cp, [300.0, 60.0], angles_deg=(0, 90), frame=frame)
     assert all(r.wall_time_s == 0.0 for r in again)
     assert np.array_equal(again[1].ratios, first[0].ratios) and np.array_equal(again[0].ratios, first[1].ratios)
@@ -248,3 +294,141 @@ def test_stability_table_is_cached_and_reproducible(plant, tmp_path):
     assert np.all(first[1].ratios < first[0].ratios)
     with pytest.raises(ValueError, match="compressions_N"):
         stability_table(cp, [0.0])
+
+
+def test_broyden_update_satisfies_the_secant_equation():
+    def r(x):
+        return np.array([x[0] ** 2 + x[1] - 3.0, x[0] - x[1] ** 3 + 1.0]), None
+
+    x0 = np.array([1.0, 1.0])
+    res = newton_broyden(r, x0, converged=lambda v: False, max_iterations=1, fd_steps=(1e-6, 1e-6), check_last=False)
+    assert res.iterations == 1 and not res.converged
+    assert np.allclose(res.J @ (res.x - x0), r(res.x)[0] - r(x0)[0], rtol=1e-12, atol=1e-12)
+
+
+def test_stability_ratios_to_dict():
+    r = StabilityRatios(names=("superior", "anterior"), angles_rad=np.radians([0.0, 90.0]),
+                        ratios=np.array([0.6, 0.3]), peak_translation_m=np.array([np.nan, np.nan]),
+                        compression_N=50.0, method="force", wall_time_s=0.0)
+    assert r.to_dict() == {"directions": {"superior": 0.6, "anterior": 0.3}, "compression_N": 50.0, "method": "force"}
+
+
+@pytest.fixture
+def warnings_seen(caplog):
+    """Warnings of the package's loggers (attached directly: the CLI's configure() stops propagation)."""
+    lg = logging.getLogger("shoulder_drake")
+    lg.addHandler(caplog.handler)
+    caplog.handler.setLevel(logging.WARNING)
+    yield caplog
+    lg.removeHandler(caplog.handler)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "wrong_length", "nan"])
+def test_damaged_stability_rows_are_rebuilt(plant, tmp_path, monkeypatch, warnings_seen, damage):
+    from shoulder_drake import _cache
+    from shoulder_drake.contact import stability
+
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    calls = []
+
+    def fake_job(cp, job):  # the cache is under test, not the ratios: a cheap stand-in for one direction
+        calls.append(job)
+        return 0.25 + job[0], 1e-3
+
+    monkeypatch.setattr(stability, "_ratio_job", fake_job)
+    angles = (0.0, 90.0)
+    first = stability.stability_table(plant, [70.0], angles_deg=angles)[0]
+    (path,) = (tmp_path / "stability").glob("row_*.json")
+    assert stability.stability_table(plant, [70.0], angles_deg=angles)[0].wall_time_s == 0.0 and len(calls) == 2
+    rel = str(path.relative_to(tmp_path))
+    good = json.loads(path.read_text())["payload"]
+    if damage == "truncated":
+        path.write_bytes(path.read_bytes()[:40])
+    elif damage == "garbage":
+        path.write_bytes(b"\x00\xffnot json at all")
+    elif damage == "wrong_length":  # well formed and checksummed, but one ratio short
+        _cache.save_json(rel, {**good, "ratios": good["ratios"][:1]})
+    else:  # checksummed, with the ratios unknown
+        _cache.save_json(rel, {**good, "ratios": [None, None]})
+    again = stability.stability_table(plant, [70.0], angles_deg=angles)[0]
+    assert len(calls) == 4 and again.wall_time_s > 0.0  # recomputed, not read
+    assert np.array_equal(again.ratios, first.ratios)
+    assert any("damaged" in r.getMessage() and r.levelno == logging.WARNING for r in warnings_seen.records)
+    stability.stability_table(plant, [70.0], angles_deg=angles)
+    assert len(calls) == 4  # the rebuilt row is valid again
+
+
+def test_damaged_mesh_files_are_rebuilt(anatomy, plant, tmp_path, monkeypatch, warnings_seen):
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    build_plant(anatomy)
+    files = sorted((tmp_path / "articular").glob("*.vtk"))
+    assert [f.name.split("_")[0] for f in files] == ["glenoid", "labrum"]
+    stamps = [f.stat().st_mtime_ns for f in files]
+    again = build_plant(anatomy)  # valid files are reused, never rewritten
+    assert [f.stat().st_mtime_ns for f in files] == stamps and not warnings_seen.records
+    text = files[0].read_text()
+    files[0].write_text(text[:len(text) // 3])  # a half-written mesh: "at least one tetrahedron" in Drake
+    damaged = build_plant(anatomy)
+    assert files[0].read_text() == text
+    assert any("damaged" in r.getMessage() for r in warnings_seen.records)
+    p = -1e-4 * plant.articular.normal + 3e-4 * plant.articular.anterior
+    forces = []
+    for cp in (plant, again, damaged):
+        cp.set_pose(np.eye(3), p)
+        forces.append(cp.contact()[0])
+    assert np.array_equal(forces[0], forces[1]) and np.array_equal(forces[0], forces[2])
+
+
+def test_contact_plant_pickles_by_its_recipe(anatomy, plant):
+    import dataclasses
+
+    copy = pickle.loads(pickle.dumps(plant))
+    assert copy.plant is not plant.plant and copy.articular.params == plant.articular.params
+    assert copy.cache_key == plant.cache_key
+    p = -1.5e-4 * plant.articular.normal + 2e-4 * plant.articular.superior
+    for cp in (plant, copy):
+        cp.set_pose(np.eye(3), p)
+    assert np.array_equal(copy.contact()[0], plant.contact()[0])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        plant.anatomy = anatomy  # type: ignore[misc]
+    assert "ContactPlant(" in repr(plant)
+
+
+def test_socket_glenoid_turns_with_the_articular_model(anatomy, plant):
+    assert plant.socket_glenoid is anatomy.glenoid
+    turned = build_plant(anatomy, ArticularParameters(version_rad=np.radians(10), inclination_rad=np.radians(5)))
+    g = turned.socket_glenoid
+    assert np.allclose(np.array([g.normal, g.superior, g.anterior]), turned.articular.glenoid_frame(), atol=1e-12)
+    # A rotation about the head centre (J's origin): distances from it are kept.
+    assert np.linalg.norm(g.center_m) == pytest.approx(np.linalg.norm(anatomy.glenoid.center_m), rel=1e-12)
+    assert np.allclose(g.outline_2d(), anatomy.glenoid.outline_2d(), atol=1e-12)  # the rim's shape in its plane
+
+
+def _concurrent_equilibria(cache: Path) -> None:
+    """Two ``shoulder-drake equilibrium`` runs at once on one cache: both must succeed."""
+    env = {**os.environ, "SHOULDER_DRAKE_CACHE": str(cache)}
+    procs = [subprocess.Popen([sys.executable, "-m", "shoulder_drake.cli", "equilibrium", "--elevation-deg", elev,
+                               "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for elev in ("30", "40")]
+    for p in procs:
+        _, err = p.communicate(timeout=900)
+        assert p.returncode == 0, err.decode()[-2000:]
+
+
+def test_concurrent_runs_share_the_mesh_cache(tmp_path):
+    """Two runs writing the articular meshes at once (the rest of the cache seeded from the user's, if filled)."""
+    from shoulder_drake import _cache
+
+    src = None if os.environ.get("SHOULDER_DRAKE_CACHE") else _cache.cache_root()
+    for sub in ("fields", "rest_routes", "numba"):  # costly to build and not what is under test
+        if src is not None and (src / sub).is_dir():
+            shutil.copytree(src / sub, tmp_path / sub)
+    _concurrent_equilibria(tmp_path)
+    assert len(list((tmp_path / "articular").glob("*.vtk"))) == 2
+
+
+@pytest.mark.slow
+def test_concurrent_runs_on_an_empty_cache(tmp_path):
+    """Five rounds, each on a new empty cache: every entry is raced for."""
+    for k in range(5):
+        _concurrent_equilibria(tmp_path / f"round{k}")

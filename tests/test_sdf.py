@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 
 from shoulder_drake.anatomy.sdf_model import sdf_text
 from shoulder_drake.resources import find_resource, sdf_dir
@@ -15,11 +17,6 @@ def test_committed_sdf_matches_registration(anatomy):
 
 
 def test_drake_parses_and_finalizes(anatomy):
-    pytest.importorskip("pydrake")
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
     plant = MultibodyPlant(0.0)
     parser = Parser(plant)
     parser.package_map().Add("shoulder_drake", str(sdf_dir()))

@@ -49,6 +49,7 @@ from scipy.spatial import Delaunay
 
 from ..anatomy.glenoid import Glenoid
 from ..anatomy.frames import rot_y, rot_z
+from .._repr import summary_repr
 from ..errors import InputError
 
 
@@ -85,13 +86,20 @@ class ArticularParameters:
         return hashlib.sha256(repr(self).encode()).hexdigest()[:16]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class TetMesh:
-    """A tetrahedral mesh in J: vertices (n, 3) m, tets (t, 4) int (positive orientation)."""
+    """A tetrahedral mesh in J.
+
+    vertices : (n, 3) m
+    tets : (t, 4) int, vertex indices, positively oriented
+    name : the geometry's name (also the VTK title)
+    """
 
     vertices: np.ndarray
     tets: np.ndarray
     name: str = ""
+
+    __repr__ = summary_repr
 
     def write_vtk(self, path: Path) -> Path:
         """Legacy ASCII VTK unstructured grid (the format Drake reads for volume meshes)."""
@@ -135,7 +143,7 @@ def _extrude(points2d_dirs: np.ndarray, tris: np.ndarray, center: np.ndarray, r0
             A, B, C = a + lo, b + lo, c + lo
             A2, B2, C2 = a + hi, b + hi, c + hi
             tets += [(A, B, C, C2), (A, B, C2, B2), (A, B2, C2, A2)]
-    return TetMesh(V, _orient(V, np.array(tets)), name)
+    return TetMesh(vertices=V, tets=_orient(V, np.array(tets)), name=name)
 
 
 def _patch(outline2d: np.ndarray, spacing: float, keep) -> tuple[np.ndarray, np.ndarray]:
@@ -163,9 +171,18 @@ def _patch(outline2d: np.ndarray, spacing: float, keep) -> tuple[np.ndarray, np.
     return pts, tri[ok]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class ArticularModel:
-    """Meshes and frames of one articular geometry (all in J at rest)."""
+    """Meshes and frames of one articular geometry (all in J at rest, SI units).
+
+    params : the parameters it was built from
+    head_radius_m : m
+    normal, superior, anterior : (3,) the glenoid frame after version / inclination changes
+    socket_center_m : (3,) m, centre of the socket sphere; socket_radius_m : m
+    cartilage : TetMesh; labrum : TetMesh or None (no labrum, or all of it removed)
+    cartilage_modulus_Pa, labrum_modulus_Pa : Pa, hydroelastic (foundation) moduli
+    outline_2d : (k, 2) m, the rim outline in the glenoid plane (s, a)
+    """
 
     params: ArticularParameters
     head_radius_m: float
@@ -179,6 +196,8 @@ class ArticularModel:
     cartilage_modulus_Pa: float
     labrum_modulus_Pa: float
     outline_2d: np.ndarray = field(repr=False)
+
+    __repr__ = summary_repr
 
     def glenoid_frame(self) -> np.ndarray:
         """(3, 3) rows n, s, a (after version / inclination changes)."""
@@ -224,7 +243,6 @@ def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParam
         # converted from arc length on the socket at the rim's distance).
         scale = 1 + p.labrum_width_m / max(np.linalg.norm(outline, axis=1).mean(), 1e-6)
         outer = outline * scale
-        ring = np.vstack([outer, outline[::-1]])
 
         def keep(c: np.ndarray) -> np.ndarray:
             ok = ~in_defect(c)
@@ -239,7 +257,6 @@ def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParam
 
         inner_poly = MplPath(outline)
         lp, lt = _patch(outer, p.spacing_m, lambda c: ~inner_poly.contains_points(c) & keep(c))
-        del ring
         if len(lt):
             # Wedge: the articular face rises towards the head by up to labrum_height_m at the outer edge.
             th = np.degrees(np.arctan2(lp[:, 1], lp[:, 0])) % 360
@@ -249,8 +266,10 @@ def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParam
             frac = np.clip((np.linalg.norm(lp, axis=1) - rim_r) / np.maximum((scale - 1) * rim_r, 1e-9), 0.0, 1.0)
             r_in = R_s - p.labrum_height_m * frac
             lab = _extrude(directions(lp), lt, center, r_in, (R_s + p.labrum_thickness_m) - r_in, p.layers, "labrum")
-    return ArticularModel(p, R_h, n, s, a, center, R_s, cart, lab, foundation_modulus(p.cartilage_E_Pa, p.nu),
-                          foundation_modulus(p.labrum_E_Pa, p.nu), outline)
+    return ArticularModel(params=p, head_radius_m=R_h, normal=n, superior=s, anterior=a, socket_center_m=center,
+                          socket_radius_m=R_s, cartilage=cart, labrum=lab,
+                          cartilage_modulus_Pa=foundation_modulus(p.cartilage_E_Pa, p.nu),
+                          labrum_modulus_Pa=foundation_modulus(p.labrum_E_Pa, p.nu), outline_2d=outline)
 
 
 __all__ = ["ArticularParameters", "ArticularModel", "TetMesh", "build_articular", "foundation_modulus"]

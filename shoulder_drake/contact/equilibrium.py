@@ -20,14 +20,21 @@ turns, which gives the joint its rotational stiffness; a rigid sphere's
 contact moment about its centre is zero, so contact alone would leave the
 rotation undetermined).
 
-Status: ``converged`` (|r| <= max(1e-3 |F_applied|, 0.01 N)); ``no_contact``
-(the applied force does not press the head into the glenoid: no seat
-exists); ``dislocated`` (the head left the socket, i.e. moved more than
-``max_translation_m``, or contact was lost while the load presses in, or
-no seat was found and the unbalanced force lies closer to the glenoid
-plane than to its normal, along the applied shear: the load exceeds the
-socket's peak resistance);
-``not_converged``.
+Status: ``converged`` (|r| <= max(1e-3 |F_applied|, 0.01 N), r finite): the
+head is seated.  Every other status means it is not, and the result then
+carries NaN for the translation (``translation_mm``), the contact force,
+area, pressures and centre of pressure, so a row that did not seat cannot
+be read or plotted as if it had; ``translation_J`` and ``residual_N`` stay
+as diagnostics (where the solver stopped, what was left unbalanced there).
+``no_contact``: the applied force does not press the head into the glenoid,
+so no seat exists (nothing is evaluated).  ``dislocated``: the head left the
+socket (moved more than ``max_translation_m``, or contact was lost while the
+load presses in), or no seat was found and the unbalanced force points along
+the applied shear while lying closer to the glenoid plane than to its
+normal, or lifting the head out of the socket (the load exceeds the
+socket's peak resistance: the head rides over the rim).  ``not_converged``:
+none of these.  A non-finite applied force, or one whose magnitude
+overflows, is refused (``InputError``).
 """
 
 from __future__ import annotations
@@ -37,21 +44,39 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._checks import finite_array, readonly
+from .._json import jsonable
+from .._repr import summary_repr
+from ..errors import InputError
+from ._newton import Backtrack, newton_broyden
 from .plant import ContactPlant
 
+#: The status of a seated head; every other status carries NaN contact numbers.
+SEATED = "converged"
+#: Every status :func:`solve_equilibrium` and :func:`solve_equilibrium_free` report.
+STATUSES = ("converged", "no_contact", "dislocated", "not_converged")
 
-@dataclass(frozen=True)
+_NAN3 = (float("nan"),) * 3
+
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Equilibrium:
     """Result of :func:`solve_equilibrium` (SI units; ``translation_mm`` for reports).
 
-    translation_J : (3,) m, head centre relative to the reference seat (J origin)
-    translation_mm : (superior, anterior, lateral) in the glenoid frame, mm
-    contact_force_J : (3,) N on the humerus; contact_force_N its magnitude
-    contact_area_m2, mean_pressure_Pa, peak_pressure_Pa
-    center_of_pressure_J : (3,) m (area-weighted centroid of the contact surfaces)
-    residual_N, iterations, evaluations, status, wall_time_s
+    translation_J : (3,) m, head centre relative to the reference seat (J origin);
+        when not seated, where the solver stopped (a diagnostic, not a seat)
+    translation_mm : (superior, anterior, lateral) in the glenoid frame, mm (NaN when not seated)
+    contact_force_J : (3,) N on the humerus; contact_force_N its magnitude (NaN when not seated)
+    contact_area_m2 : m^2; mean_pressure_Pa, peak_pressure_Pa : Pa
+        (NaN when not seated or when ``details`` was off)
+    center_of_pressure_J : (3,) m, area-weighted centroid of the contact surfaces (NaN likewise)
+    residual_N : N, the unbalanced force at ``translation_J``
+    iterations, evaluations : Newton steps; contact evaluations
+    status : one of :data:`STATUSES` (module docstring); wall_time_s : s
+    jacobian : (3, 3) N/m, the Broyden Jacobian at the end (for warm starts), or None
     rotation_rad : (3,) rotation vector of the humerus relative to the given pose
-        (zero unless rotations were free); residual_moment_Nm likewise.
+        (zero unless rotations were free; NaN when a free solve did not seat)
+    residual_moment_Nm : N m, likewise
     """
 
     translation_J: np.ndarray
@@ -68,8 +93,27 @@ class Equilibrium:
     status: str
     wall_time_s: float
     jacobian: np.ndarray | None = None
-    rotation_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation_rad: np.ndarray = field(default_factory=lambda: readonly(np.zeros(3)))
     residual_moment_Nm: float = 0.0
+
+    __repr__ = summary_repr
+
+    @property
+    def seated(self) -> bool:
+        """The head found its seat (status ``converged``)."""
+        return self.status == SEATED
+
+    def to_dict(self) -> dict:
+        """The ``equilibrium --json`` fields of this result (mm, MPa, degrees; strict JSON: NaN -> None)."""
+        return jsonable({
+            "translation_mm": dict(zip(("superior", "anterior", "lateral"), self.translation_mm)),
+            "contact_force_N": self.contact_force_N, "contact_area_mm2": self.contact_area_m2 * 1e6,
+            "mean_pressure_MPa": self.mean_pressure_Pa * 1e-6, "peak_pressure_MPa": self.peak_pressure_Pa * 1e-6,
+            "center_of_pressure_m": np.asarray(self.center_of_pressure_J, float), "residual_N": self.residual_N,
+            "status": self.status, "iterations": self.iterations,
+            "rotation_deg": np.degrees(np.asarray(self.rotation_rad, float)),
+            "residual_moment_Nm": self.residual_moment_Nm,
+        })
 
 
 def _surface_stats(infos) -> tuple[float, float, np.ndarray]:
@@ -79,82 +123,118 @@ def _surface_stats(infos) -> tuple[float, float, np.ndarray]:
         a = cs.total_area()
         area += a
         cop += a * np.asarray(cs.centroid())
-        field = cs.tri_e_MN() if cs.is_triangle() else cs.poly_e_MN()
-        peak = max(peak, max(field.EvaluateAtVertex(v) for v in range(cs.num_vertices())))
+        e_field = cs.tri_e_MN() if cs.is_triangle() else cs.poly_e_MN()
+        peak = max(peak, max(e_field.EvaluateAtVertex(v) for v in range(cs.num_vertices())))
     return area, peak, (cop / area if area > 0 else cop)
+
+
+def _result(cp: ContactPlant, p: np.ndarray, F: np.ndarray, infos, *, status: str, residual_N: float,
+            iterations: int, evaluations: int, t0: float, jacobian=None, details: bool = True,
+            rotation_rad=None, residual_moment_Nm: float = 0.0) -> Equilibrium:
+    """The reported numbers of a solve; NaN contact numbers unless the head is seated."""
+    nan = float("nan")
+    if status == SEATED:
+        if not details:
+            area, peak, cop = nan, nan, np.full(3, nan)
+        else:
+            area, peak, cop = _surface_stats(infos) if infos else (0.0, 0.0, np.zeros(3))
+        frame = cp.articular.glenoid_frame()
+        tr = tuple(float(v) * 1e3 for v in (frame[1] @ p, frame[2] @ p, frame[0] @ p))
+        fn = float(np.linalg.norm(F))
+        mean = fn / area if area > 0 else (nan if np.isnan(area) else 0.0)
+    else:
+        tr, F, fn, area, mean, peak, cop = _NAN3, np.full(3, nan), nan, nan, nan, nan, np.full(3, nan)
+        if rotation_rad is not None:
+            rotation_rad = np.full(3, nan)
+    return Equilibrium(translation_J=readonly(p), translation_mm=tr, contact_force_J=readonly(F), contact_force_N=fn,
+                       contact_area_m2=area, mean_pressure_Pa=mean, peak_pressure_Pa=peak,
+                       center_of_pressure_J=readonly(cop), residual_N=float(residual_N), iterations=int(iterations),
+                       evaluations=int(evaluations), status=status, wall_time_s=time.perf_counter() - t0,
+                       jacobian=None if jacobian is None else readonly(jacobian),
+                       rotation_rad=readonly(np.zeros(3) if rotation_rad is None else rotation_rad),
+                       residual_moment_Nm=float(residual_moment_Nm))
+
+
+def _applied_force(F_applied_J) -> np.ndarray:
+    F = finite_array("F_applied_J", F_applied_J, (3,))
+    with np.errstate(over="ignore"):
+        size = np.linalg.norm(F)
+    if not np.isfinite(size):  # the tolerance 1e-3 |F| would be infinite: anything would "converge"
+        raise InputError(f"F_applied_J must have a finite magnitude (its norm overflows), given {F.tolist()!r}.")
+    return F
+
+
+def _unseated(r: np.ndarray, F_app: np.ndarray, n: np.ndarray) -> str:
+    """Status of a solve that found no seat: ``dislocated`` or ``not_converged`` (module docstring)."""
+    r_n = r @ n
+    r_t = r - r_n * n
+    shear = F_app - (F_app @ n) * n
+    if (r_t @ shear) > 0:
+        # What is left pushes the head along the shear: mostly in the glenoid
+        # plane (the socket's resistance peaked and the head keeps sliding), or
+        # lifting it out of the socket (it is riding over the rim, stuck where
+        # |r| is least; more than a near miss: 1 % of the load, 10x the tolerance).
+        if np.linalg.norm(r_t) > abs(r_n) or r_n > 0.01 * np.linalg.norm(F_app):
+            return "dislocated"
+    return "not_converged"
 
 
 def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarray, *, p0: np.ndarray | None = None,
                       J0: np.ndarray | None = None, max_iterations: int = 40, max_translation_m: float = 8e-3,
                       fd_step_m: float = 5e-6, max_step_m: float = 2.5e-4, details: bool = True) -> Equilibrium:
-    """Find the head translation at which contact balances ``F_applied_J`` (N, on the humerus, in J)."""
+    """Find the head translation at which contact balances ``F_applied_J``.
+
+    Parameters
+    ----------
+    cp : ContactPlant
+    R_JH : (3, 3) humerus orientation (kept)
+    F_applied_J : (3,) N, the applied force on the humerus in J (finite)
+    p0, J0 : (3,) m and (3, 3) N/m, warm start (a previous solution and its ``jacobian``)
+    max_iterations : Newton steps at the most
+    max_translation_m : m, farther from the reference seat is ``dislocated``
+    fd_step_m : m, forward-difference step of the start Jacobian (when no ``J0``)
+    max_step_m : m, longest Newton step
+    details : compute the contact area, pressures and centre of pressure (else NaN)
+
+    Returns
+    -------
+    Equilibrium
+    """
     t0 = time.perf_counter()
+    R_JH = finite_array("R_JH", R_JH, (3, 3))
+    F_app = _applied_force(F_applied_J)
     n = cp.articular.normal
-    F_app = np.asarray(F_applied_J, float)
     scale = max(float(np.linalg.norm(F_app)), 1.0)
     tol = max(1e-3 * np.linalg.norm(F_app), 0.01)
-    evals = 0
+
+    if F_app @ n >= 0:  # nothing presses the head into the glenoid: no seat, nothing to evaluate
+        p = np.zeros(3) if p0 is None else finite_array("p0", p0, (3,))
+        return _result(cp, p, np.zeros(3), [], status="no_contact", residual_N=float(np.linalg.norm(F_app)),
+                       iterations=0, evaluations=0, t0=t0, jacobian=J0)
 
     def residual(p: np.ndarray):
-        nonlocal evals
-        evals += 1
         cp.set_pose(R_JH, p)
         F, infos = cp.contact()
-        return F + F_app, F, infos
+        return F + F_app, (F, infos)
 
-    def result(p, F, infos, status, it, J):
-        area, peak, cop = _surface_stats(infos) if (details and infos) else (0.0, 0.0, np.zeros(3))
-        frame = cp.articular.glenoid_frame()
-        tr = tuple(float(v) * 1e3 for v in (frame[1] @ p, frame[2] @ p, frame[0] @ p))
-        fn = float(np.linalg.norm(F))
-        return Equilibrium(p.copy(), tr, F.copy(), fn, area, fn / area if area > 0 else 0.0, peak, cop,
-                           float(np.linalg.norm(F + F_app)), it, evals, status, time.perf_counter() - t0, J)
+    def left_socket(p: np.ndarray, aux) -> str | None:
+        return "dislocated" if np.linalg.norm(p) > max_translation_m or not aux[1] else None
 
-    if F_app @ n >= 0:  # nothing presses the head into the glenoid
-        p = np.zeros(3) if p0 is None else np.asarray(p0, float)
-        r, F, infos = residual(p)
-        return result(p, F, infos, "no_contact", 0, J0)
-    p = (-1e-5 * n) if p0 is None else np.asarray(p0, float).copy()
-    r, F, infos = residual(p)
-    J = None if J0 is None else np.asarray(J0, float).copy()
-    if J is None:
-        J = np.empty((3, 3))
-        for k in range(3):
-            e = np.zeros(3)
-            e[k] = fd_step_m
-            J[:, k] = (residual(p + e)[0] - r) / fd_step_m
-    for it in range(1, max_iterations + 1):
-        if np.linalg.norm(r) <= tol:
-            return result(p, F, infos, "converged", it - 1, J)
-        try:
-            dp = -np.linalg.solve(J, r)
-        except np.linalg.LinAlgError:
-            dp = -r / scale * 1e-4
-        if np.linalg.norm(dp) > max_step_m:
-            dp *= max_step_m / np.linalg.norm(dp)
-        lam = 1.0
-        for _ in range(8):
-            p_new = p + lam * dp
-            r_new, F_new, infos_new = residual(p_new)
-            if np.linalg.norm(r_new) < np.linalg.norm(r) or lam < 0.02:
-                break
-            lam *= 0.5
-        s = p_new - p
-        y = r_new - r
-        if s @ s > 0:
-            J = J + np.outer(y - J @ s, s) / (s @ s)  # Broyden's good update
-        p, r, F, infos = p_new, r_new, F_new, infos_new
-        if np.linalg.norm(p) > max_translation_m or not infos:
-            return result(p, F, infos, "dislocated", it, J)
-    if np.linalg.norm(r) <= tol:
-        return result(p, F, infos, "converged", max_iterations, J)
-    # No seat found.  If what is left is shear (the socket's resistance peaked and the
-    # head keeps sliding), the head is dislocating: say so rather than "not converged".
-    r_t = r - (r @ n) * n
-    shear = F_app - (F_app @ n) * n
-    if np.linalg.norm(r_t) > abs(r @ n) and (r_t @ shear) > 0:
-        return result(p, F, infos, "dislocated", max_iterations, J)
-    return result(p, F, infos, "not_converged", max_iterations, J)
+    res = newton_broyden(
+        residual, (-1e-5 * n) if p0 is None else finite_array("p0", p0, (3,)),
+        converged=lambda r: np.linalg.norm(r) <= tol, max_iterations=max_iterations,
+        jacobian=None if J0 is None else finite_array("J0", J0, (3, 3)), fd_steps=(fd_step_m,) * 3,
+        step_limits=max_step_m, singular_step=lambda r: -r / scale * 1e-4, backtrack=Backtrack(),
+        stop=left_socket, check_last=True)
+    F, infos = res.aux
+    if res.converged:
+        status = SEATED
+    elif res.why == "dislocated":
+        status = "dislocated"
+    else:
+        status = _unseated(res.r, F_app, n)
+    return _result(cp, res.x, F, infos, status=status, residual_N=float(np.linalg.norm(F + F_app)),
+                   iterations=res.iterations, evaluations=res.evaluations, t0=t0, jacobian=res.J, details=details)
 
 
 @dataclass(frozen=True)
@@ -213,22 +293,28 @@ def solve_equilibrium_free(cp: ContactPlant, R_JH: np.ndarray, model: MuscleMome
     exp(theta) R_JH); residuals: net force and net moment about the head
     centre, the applied ones from :class:`MuscleMomentModel`, the contact
     moment from Drake's contact wrench (about the contact-surface centroid,
-    moved to the head centre).  Starts from the fixed-rotation solution.
+    moved to the head centre).  Starts from the fixed-rotation solution (and
+    returns it when that does not seat).  Steps are limited to 0.25 mm and
+    ``max_rotation_step_rad``; no backtracking.
+
+    Returns
+    -------
+    Equilibrium
+        With ``rotation_rad`` and ``residual_moment_Nm``; ``iterations``
+        counts the final convergence test as an iteration when it passes.
     """
     from scipy.spatial.transform import Rotation
 
     t0 = time.perf_counter()
+    R_JH = finite_array("R_JH", R_JH, (3, 3))
     fixed = solve_equilibrium(cp, R_JH, model.force(np.eye(3)), details=False)
-    if fixed.status != "converged":
+    if fixed.status != SEATED:
         return fixed
-    evals = fixed.evaluations
     scale_F = max(float(np.linalg.norm(model.force(np.eye(3)))), 1.0)
     tol_F = max(1e-3 * scale_F, 0.01)
     tol_M = 1e-3 * scale_F * 0.02  # 0.1 % of the load times a 20 mm lever
 
     def residual(x: np.ndarray):
-        nonlocal evals
-        evals += 1
         dR = Rotation.from_rotvec(x[3:]).as_matrix()
         p = x[:3]
         cp.set_pose(dR @ R_JH, p)
@@ -237,50 +323,31 @@ def solve_equilibrium_free(cp: ContactPlant, R_JH: np.ndarray, model: MuscleMome
         M = np.zeros(3)
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
-            sgn = cp._sign(info)
+            sgn = cp.force_sign(info)
             f = sgn * np.asarray(info.F_Ac_W().translational())
             tau = sgn * np.asarray(info.F_Ac_W().rotational())
             c = np.asarray(info.contact_surface().centroid())
             F += f
             M += tau + np.cross(c - p, f)
-        r = np.r_[F + model.force(dR, p), M + model.moment(dR, p)]
-        return r, F
+        return np.r_[F + model.force(dR, p), M + model.moment(dR, p)], F
 
-    x = np.r_[fixed.translation_J, np.zeros(3)]
-    r, F = residual(x)
-    J = np.empty((6, 6))
-    steps = np.r_[np.full(3, 5e-6), np.full(3, 1e-4)]
-    for k in range(6):
-        e = np.zeros(6)
-        e[k] = steps[k]
-        J[:, k] = (residual(x + e)[0] - r) / steps[k]
-    status = "not_converged"
-    it = 0
-    for it in range(1, max_iterations + 1):
-        if np.linalg.norm(r[:3]) <= tol_F and np.linalg.norm(r[3:]) <= tol_M:
-            status = "converged"
-            break
-        dx = -np.linalg.lstsq(J, r, rcond=None)[0]
-        if np.linalg.norm(dx[:3]) > 2.5e-4:
-            dx *= 2.5e-4 / np.linalg.norm(dx[:3])
-        if np.linalg.norm(dx[3:]) > max_rotation_step_rad:
-            dx *= max_rotation_step_rad / np.linalg.norm(dx[3:])
-        r_new, F_new = residual(x + dx)
-        J = J + np.outer(r_new - r - J @ dx, dx) / (dx @ dx)
-        x, r, F = x + dx, r_new, F_new
-        if np.linalg.norm(x[:3]) > max_translation_m:
-            status = "dislocated"
-            break
-    p = x[:3]
-    frame = cp.articular.glenoid_frame()
-    tr = tuple(float(v) * 1e3 for v in (frame[1] @ p, frame[2] @ p, frame[0] @ p))
-    fn = float(np.linalg.norm(F))
-    cp.set_pose(Rotation.from_rotvec(x[3:]).as_matrix() @ R_JH, p)
-    _, infos = cp.contact()
-    area, peak, cop = _surface_stats(infos) if infos else (0.0, 0.0, np.zeros(3))
-    return Equilibrium(p.copy(), tr, F.copy(), fn, area, fn / area if area > 0 else 0.0, peak, cop,
-                       float(np.linalg.norm(r[:3])), it, evals, status, time.perf_counter() - t0, None,
-                       x[3:].copy(), float(np.linalg.norm(r[3:])))
+    res = newton_broyden(
+        residual, np.r_[fixed.translation_J, np.zeros(3)],
+        converged=lambda r: np.linalg.norm(r[:3]) <= tol_F and np.linalg.norm(r[3:]) <= tol_M,
+        max_iterations=max_iterations, fd_steps=np.r_[np.full(3, 5e-6), np.full(3, 1e-4)],
+        step_limits=((slice(0, 3), 2.5e-4), (slice(3, 6), max_rotation_step_rad)), linear="lstsq",
+        stop=lambda x, _: "dislocated" if np.linalg.norm(x[:3]) > max_translation_m else None, check_last=False)
+    x, r, F = res.x, res.r, res.aux
+    status = SEATED if res.converged else ("dislocated" if res.why == "dislocated" else "not_converged")
+    # This solver has always counted the pass whose convergence test succeeds as an iteration.
+    iterations = res.iterations + 1 if res.converged else res.iterations
+    infos = []
+    if status == SEATED:
+        cp.set_pose(Rotation.from_rotvec(x[3:]).as_matrix() @ R_JH, x[:3])
+        _, infos = cp.contact()
+    return _result(cp, x[:3], F, infos, status=status, residual_N=float(np.linalg.norm(r[:3])),
+                   iterations=iterations, evaluations=fixed.evaluations + res.evaluations, t0=t0,
+                   rotation_rad=x[3:], residual_moment_Nm=float(np.linalg.norm(r[3:])))
 
 
-__all__ = ["Equilibrium", "solve_equilibrium", "solve_equilibrium_free", "MuscleMomentModel"]
+__all__ = ["Equilibrium", "solve_equilibrium", "solve_equilibrium_free", "MuscleMomentModel", "SEATED", "STATUSES"]

@@ -7,43 +7,109 @@ prototype found rigid-head/compliant-glenoid within 0.5 % of
 compliant/compliant and twice as fast.  Frictionless, margin 0, gravity
 off (static work).  A continuous plant (time step 0): contact forces are
 read from the contact-results port at a configuration.
+
+The meshes reach Drake as VTK files in the cache (``articular/``), named by
+a content key of the mesh itself and written once through
+:func:`shoulder_drake._cache.ensure_file`: concurrent runs share them and
+never see one half written.  A plant pickles by its recipe (anatomy,
+articular parameters, build options) and is rebuilt on unpickling, which is
+how it reaches spawned worker processes; the pose in its context is not
+kept.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import _cache
+from .._checks import finite_scalar, positive
+from .._repr import summary_repr
 from ..anatomy.model import Anatomy
+from ..errors import InputError
 from ..resources import find_resource, sdf_dir
-from .._cache import write_root as cache_dir
-from .articular import ArticularModel, ArticularParameters, build_articular
+from .articular import ArticularModel, ArticularParameters, TetMesh, build_articular
+
+if TYPE_CHECKING:
+    from pydrake.geometry import SceneGraphInspector
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import RigidBody
+    from pydrake.systems.framework import Context, Diagram
+
+    from ..anatomy.glenoid import Glenoid
+
+#: Bump when the VTK writer's output changes, so older mesh files are not reused.
+MESH_FILE_VERSION = 1
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class PressureSurface:
-    """One contact surface: vertices (n, 3) in J, m; triangles (t, 3) int; pressure (n,) Pa; the glenoid part's name."""
+    """One contact surface at a pose.
+
+    name : the glenoid part's geometry name (``...::glenoid_cartilage`` or ``...::labrum``)
+    vertices_J : (n, 3) m, in J
+    triangles : (t, 3) int, vertex indices
+    pressure_Pa : (n,) Pa, the hydroelastic pressure at the vertices
+    """
 
     name: str
     vertices_J: np.ndarray
     triangles: np.ndarray
     pressure_Pa: np.ndarray
 
+    __repr__ = summary_repr
 
-@dataclass(eq=False)
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class ContactPlant:
-    """A built plant with its diagram, context and articular model."""
+    """A built plant with its diagram, context and articular model (use :func:`build_plant`).
+
+    anatomy, articular : what the plant was built from
+    diagram, plant, context, plant_context : the Drake system and its (root, plant) contexts
+    humerus : the free body; inspector : the scene graph's model inspector (geometry names, frames)
+    head_resolution_m, time_step, dissipation_s_per_m, polygons : the build options
+        (see :func:`build_plant`), kept so the plant can be rebuilt (pickling)
+    """
 
     anatomy: Anatomy
     articular: ArticularModel
-    diagram: object
-    plant: object
-    context: object
-    plant_context: object
-    humerus: object
-    _inspector: object = None
-    cache_folder: object = None  # Path of this anatomy x articular model's cached meshes and tables
+    diagram: Diagram
+    plant: MultibodyPlant
+    context: Context
+    plant_context: Context
+    humerus: RigidBody
+    inspector: SceneGraphInspector
+    head_resolution_m: float
+    time_step: float
+    dissipation_s_per_m: float
+    polygons: bool
+
+    __repr__ = summary_repr
+
+    def __reduce__(self):
+        # Drake's systems and contexts do not pickle: rebuild from the recipe.
+        return (_rebuild, (self.anatomy, self.articular.params, self.head_resolution_m, self.time_step,
+                           self.dissipation_s_per_m, self.polygons))
+
+    @property
+    def cache_key(self) -> str:
+        """Content key of what this plant's contact forces depend on (for cached tables built on it)."""
+        return _cache.content_key("contact-plant", self.anatomy.identifier, self.articular.params.key(),
+                                  self.head_resolution_m, self.time_step, self.dissipation_s_per_m, self.polygons)
+
+    @property
+    def socket_glenoid(self) -> Glenoid:
+        """The anatomy's glenoid turned with the articular model's socket (version / inclination what-ifs).
+
+        ``anatomy.glenoid`` itself when the socket is not turned; otherwise
+        ``anatomy.glenoid.rotated(R)`` with R the rotation (about the head
+        centre) that takes the intact glenoid frame to the articular one.
+        """
+        g0 = self.anatomy.glenoid
+        R_turn = self.articular.glenoid_frame().T @ np.array([g0.normal, g0.superior, g0.anterior])
+        return g0 if np.allclose(R_turn, np.eye(3), atol=1e-12) else g0.rotated(R_turn)
 
     def set_pose(self, R_JH: np.ndarray, p_J: np.ndarray) -> None:
         """Humerus orientation (3, 3) and head-centre position (3,) m in J."""
@@ -61,11 +127,11 @@ class ContactPlant:
             info = results.hydroelastic_contact_info(i)
             # F_Ac_W is the force on the body of the surface's geometry M; flip it
             # when M is the scapula so F is always the force on the humerus.
-            F += self._sign(info) * np.asarray(info.F_Ac_W().translational())
+            F += self.force_sign(info) * np.asarray(info.F_Ac_W().translational())
             infos.append(info)
         return F, infos
 
-    def pressure_surfaces(self) -> list["PressureSurface"]:
+    def pressure_surfaces(self) -> list[PressureSurface]:
         """The hydroelastic contact surfaces at the current pose, triangulated, with their pressure."""
         from pydrake.geometry import HydroelasticContactRepresentation
 
@@ -87,14 +153,28 @@ class ContactPlant:
                 tris = np.array(tris, int).reshape(-1, 3)
             V = np.array([np.asarray(mesh.vertex(v)) for v in range(mesh.num_vertices())]).reshape(-1, 3)
             pr = np.array([field.EvaluateAtVertex(v) for v in range(mesh.num_vertices())])
-            name = self._inspector.GetName(cs.id_N() if self._sign(info) > 0 else cs.id_M())
-            out.append(PressureSurface(name, V, tris, pr))
+            name = self.inspector.GetName(cs.id_N() if self.force_sign(info) > 0 else cs.id_M())
+            out.append(PressureSurface(name=name, vertices_J=V, triangles=tris, pressure_Pa=pr))
         return out
 
-    def _sign(self, info) -> float:
-        frame_M = self._inspector.GetFrameId(info.contact_surface().id_M())
+    def force_sign(self, info) -> float:
+        """+1 when a contact info's geometry M is on the humerus, else -1 (its wrench is on the scapula)."""
+        frame_M = self.inspector.GetFrameId(info.contact_surface().id_M())
         body_M = self.plant.GetBodyFromFrameId(frame_M)
         return 1.0 if body_M.index() == self.humerus.index() else -1.0
+
+
+def _rebuild(anatomy: Anatomy, params: ArticularParameters, head_resolution_m: float, time_step: float,
+             dissipation_s_per_m: float, polygons: bool) -> ContactPlant:
+    return build_plant(anatomy, params, head_resolution_m=head_resolution_m, time_step=time_step,
+                       dissipation_s_per_m=dissipation_s_per_m, polygons=polygons)
+
+
+def mesh_file(mesh: TetMesh) -> str:
+    """Path of a mesh's VTK file in the cache, written once (content-addressed by the mesh's data)."""
+    key = _cache.content_key("tet-mesh", MESH_FILE_VERSION, mesh.name, np.asarray(mesh.vertices, float),
+                             np.asarray(mesh.tets, np.int64))
+    return str(_cache.ensure_file(f"articular/{mesh.name or 'mesh'}_{key}.vtk", mesh.write_vtk))
 
 
 def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
@@ -102,13 +182,20 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
                 dissipation_s_per_m: float = 0.0, polygons: bool = True) -> ContactPlant:
     """Build the contact plant for an anatomy and articular parameters (meshes cached on disk).
 
-    ``head_resolution_m`` is the resolution hint of the rigid head sphere's
-    surface mesh (Drake tessellates it); the contact surface is the head mesh
-    clipped by the cartilage tetrahedra, so this sets the cost of a contact
-    evaluation.  ``time_step`` > 0 builds a discrete plant (for damped
-    time-stepping checks) with Hunt-Crossley ``dissipation_s_per_m``.
-    ``polygons`` selects Drake's polygonal contact-surface representation
-    (default) over its triangulated one.
+    Parameters
+    ----------
+    anatomy : Anatomy
+    params : articular geometry and material (default :class:`ArticularParameters`)
+    head_resolution_m : m, resolution hint of the rigid head sphere's surface mesh
+        (Drake tessellates it); the contact surface is the head mesh clipped by
+        the cartilage tetrahedra, so this sets the cost of a contact evaluation
+    time_step : s; > 0 builds a discrete plant (for damped time-stepping checks)
+    dissipation_s_per_m : s/m, Hunt-Crossley dissipation
+    polygons : Drake's polygonal contact-surface representation (default) over its triangulated one
+
+    Returns
+    -------
+    ContactPlant
     """
     from pydrake.geometry import (
         AddCompliantHydroelasticProperties, AddContactMaterial, AddRigidHydroelasticProperties,
@@ -116,12 +203,16 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     )
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel, CoulombFriction
     from pydrake.systems.framework import DiagramBuilder
 
+    head_resolution_m = positive("head_resolution_m", head_resolution_m)
+    time_step = finite_scalar("time_step", time_step)
+    dissipation_s_per_m = finite_scalar("dissipation_s_per_m", dissipation_s_per_m)
+    if time_step < 0 or dissipation_s_per_m < 0:
+        raise InputError(f"time_step and dissipation_s_per_m must be >= 0, given {time_step!r} and "
+                         f"{dissipation_s_per_m!r}.")
     art = build_articular(anatomy.glenoid, anatomy.head_radius_m, params)
-    folder = cache_dir() / "articular" / f"{anatomy.identifier.replace('@', '_')}_{art.params.key()}"
-    folder.mkdir(parents=True, exist_ok=True)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     parser = Parser(plant)
@@ -129,8 +220,6 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     parser.AddModels(str(find_resource("shoulder.sdf")))
     scapula = plant.GetBodyByName("scapula")
     humerus = plant.GetBodyByName("humerus")
-    from pydrake.multibody.plant import CoulombFriction
-
     frictionless = CoulombFriction(0.0, 0.0)
     props = ProximityProperties()
     AddRigidHydroelasticProperties(head_resolution_m, props)
@@ -140,11 +229,10 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
                           (art.labrum, art.labrum_modulus_Pa, "labrum")):
         if mesh is None:
             continue
-        path = mesh.write_vtk(folder / f"{name}.vtk")
         cp = ProximityProperties()
         AddCompliantHydroelasticProperties(art.params.spacing_m, E, cp)
         AddContactMaterial(dissipation_s_per_m, None, frictionless, cp)
-        plant.RegisterCollisionGeometry(scapula, RigidTransform(), Mesh(str(path)), name, cp)
+        plant.RegisterCollisionGeometry(scapula, RigidTransform(), Mesh(mesh_file(mesh)), name, cp)
     plant.set_contact_model(ContactModel.kHydroelastic)
     # Polygons, not the centroid-split triangles: the same resultant force and
     # area (tested), about 35 % cheaper per evaluation on this surface.
@@ -154,9 +242,10 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyContextFromRoot(context)
-    return ContactPlant(anatomy, art, diagram, plant, context, plant_context, humerus, scene_graph.model_inspector(),
-                        folder)
+    return ContactPlant(anatomy=anatomy, articular=art, diagram=diagram, plant=plant, context=context,
+                        plant_context=plant.GetMyContextFromRoot(context), humerus=humerus,
+                        inspector=scene_graph.model_inspector(), head_resolution_m=head_resolution_m,
+                        time_step=time_step, dissipation_s_per_m=dissipation_s_per_m, polygons=bool(polygons))
 
 
-__all__ = ["ContactPlant", "PressureSurface", "build_plant"]
+__all__ = ["ContactPlant", "PressureSurface", "build_plant", "mesh_file", "MESH_FILE_VERSION"]

@@ -17,35 +17,51 @@ Force-controlled (``method="force"``): bisection on the shear S with full
 3-DOF static equilibria under -C n + S d; the largest S that still has an
 equilibrium within ``max_translation_m`` is the ratio.  Both agree to a
 few hundredths (tested).
+
+Tables of ratios at several compressions (:func:`stability_table`) run
+their direction sweeps in one process pool (:func:`shoulder_drake._pool.map_jobs`,
+the plant reaching the workers by pickling its recipe under ``spawn``) and
+keep each row in the cache (``stability/``, a checksummed JSON entry keyed
+by the plant and the sweep; a damaged or implausible row is rebuilt).
 """
 
 from __future__ import annotations
 
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-
-import multiprocessing as mp
 
 import numpy as np
 
+from .. import _cache
+from .._checks import positive
+from .._json import jsonable
+from .._log import get_logger
+from .._pool import map_jobs
+from .._repr import summary_repr
 from ..anatomy.glenoid import DIRECTION_NAMES
-from .equilibrium import solve_equilibrium
+from ..errors import InputError
+from ._newton import newton_broyden
+from .equilibrium import SEATED, solve_equilibrium
 from .plant import ContactPlant
 
+log = get_logger(__name__)
+
 ANGLES_DEG = tuple(float(a) for a in np.arange(0, 360, 45))
+#: Compression of the cadaver protocol (Lippitt et al. 1993), N: the default of every ratio function.
+DEFAULT_COMPRESSION_N = 50.0
+METHODS = ("displacement", "force")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class StabilityRatios:
     """Stability ratios by direction.
 
     names : tuple of str (the eight protocol directions, or ``dir<deg>``)
-    angles_rad : (k,) float, in the glenoid plane from superior towards anterior
-    ratios : (k,) float
-    peak_translation_m : (k,) float, tangential translation at the peak (displacement method)
-    compression_N : float; method : str; wall_time_s : float
+    angles_rad : (k,) rad, in the glenoid plane from superior towards anterior
+    ratios : (k,) peak shear / compression
+    peak_translation_m : (k,) m, tangential translation at the peak (displacement method; NaN for force)
+    compression_N : N; method : ``displacement`` or ``force``
+    wall_time_s : s (0 for rows read from the cache)
     """
 
     names: tuple[str, ...]
@@ -56,8 +72,15 @@ class StabilityRatios:
     method: str
     wall_time_s: float
 
+    __repr__ = summary_repr
+
     def as_dict(self) -> dict[str, float]:
+        """{direction name: ratio}."""
         return {n: float(r) for n, r in zip(self.names, self.ratios)}
+
+    def to_dict(self) -> dict:
+        """The ``stability-ratios --json`` fields: ``directions`` ({name: ratio}), ``compression_N``, ``method``."""
+        return jsonable({"directions": self.as_dict(), "compression_N": self.compression_N, "method": self.method})
 
     @property
     def limits(self) -> tuple[float, ...]:
@@ -77,26 +100,29 @@ def _direction(cp: ContactPlant, angle: float, frame=None) -> np.ndarray:
     return np.cos(angle) * s + np.sin(angle) * a
 
 
-def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50.0, step_m: float = 5e-4,
-                       max_translation_m: float = 1.2e-2, frame=None) -> tuple[float, float]:
-    """(peak shear / compression, tangential translation at the peak) in one direction.
+def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
+                       step_m: float = 5e-4, max_translation_m: float = 1.2e-2, frame=None) -> tuple[float, float]:
+    """(peak shear / compression, tangential translation at the peak, m) in one direction.
 
     At each imposed translation delta along the direction d, the normal
     position z and the perpendicular in-plane position w (e = n x d) are
     solved so that the contact force presses back with C along n and has no
     component along e (the head is free to slide sideways, as in the
     cadaver rigs): Newton on (z, w) with a finite-difference Jacobian at the
-    first step and Broyden updates, warm-started from the previous delta.
+    first step and Broyden updates (0.5 mm step limit, 30 steps, both
+    residuals below 0.1 % of C), warm-started from the previous delta.  Only
+    deltas whose solve converged count towards the peak.
 
-    ``frame`` = (n, s, a) fixes the compression axis and the shear
-    directions (default: the articular model's own glenoid frame).  What-if
-    studies of glenoid version or inclination pass the *intact* frame, so
-    the load stays put while the socket turns.
+    ``angle`` is in rad (0 = superior, pi/2 = anterior).  ``frame`` = (n, s,
+    a) fixes the compression axis and the shear directions (default: the
+    articular model's own glenoid frame).  What-if studies of glenoid
+    version or inclination pass the *intact* frame, so the load stays put
+    while the socket turns.
     """
+    C = positive("compression_N", compression_N)
     n = _frame(cp, frame)[0]
     d = _direction(cp, angle, frame)
     e = np.cross(n, d)
-    C = float(compression_N)
 
     def g(delta: float, x: np.ndarray):
         cp.set_pose(np.eye(3), delta * d + x[0] * n + x[1] * e)
@@ -111,31 +137,13 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
         x_last = x.copy()
         if x_prev is not None:  # secant predictor along the path: saves Newton steps
             x = x + (x - x_prev)
-        r, F = g(delta, x)
-        if J is None:
-            J = np.empty((2, 2))
-            for k, h in enumerate((5e-6, 5e-6)):
-                dx = np.zeros(2)
-                dx[k] = h
-                J[:, k] = (g(delta, x + dx)[0] - r) / h
-        converged = False
-        for _ in range(30):
-            if abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C:
-                converged = True
-                break
-            try:
-                dx = -np.linalg.solve(J, r)
-            except np.linalg.LinAlgError:
-                break
-            n_dx = np.linalg.norm(dx)
-            if n_dx > 5e-4:
-                dx *= 5e-4 / n_dx
-            r_new, F_new = g(delta, x + dx)
-            J = J + np.outer(r_new - r - J @ dx, dx) / (dx @ dx)
-            x, r, F = x + dx, r_new, F_new
+        res = newton_broyden(lambda y: g(delta, y), x, converged=lambda r: abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C,
+                             max_iterations=30, jacobian=J, fd_steps=(5e-6, 5e-6), step_limits=5e-4,
+                             check_last=False)
+        x, J, F = res.x, res.J, res.aux
         x_prev = x_last
         ratio = -(F @ d) / C
-        if converged and ratio > best:
+        if res.converged and ratio > best:
             best, best_delta = ratio, delta
         elif best > 0 and delta > best_delta + 5e-4 and ratio < best - 0.02:
             # Past a peak: the head is riding over the rim.  (Not before one:
@@ -145,12 +153,12 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = 50
     return best, best_delta
 
 
-def force_ratio(cp: ContactPlant, angle: float, compression_N: float = 50.0, max_translation_m: float = 6e-3,
-                iterations: int = 12) -> float:
-    """Largest shear / compression with a static equilibrium (bisection on the shear)."""
+def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
+                max_translation_m: float = 6e-3, iterations: int = 12) -> float:
+    """Largest shear / compression with a static equilibrium (bisection on the shear; ``angle`` in rad)."""
+    C = positive("compression_N", compression_N)
     n = cp.articular.normal
     d = _direction(cp, angle)
-    C = float(compression_N)
     lo, hi = 0.0, 1.5
     seed = solve_equilibrium(cp, np.eye(3), -C * n, details=False)
     p0, J0 = seed.translation_J, seed.jacobian
@@ -158,22 +166,19 @@ def force_ratio(cp: ContactPlant, angle: float, compression_N: float = 50.0, max
         mid = 0.5 * (lo + hi)
         e = solve_equilibrium(cp, np.eye(3), -C * n + mid * C * d, p0=p0, J0=J0, details=False,
                               max_translation_m=max_translation_m, max_iterations=60)
-        if e.status == "converged":
+        if e.status == SEATED:
             lo, p0, J0 = mid, e.translation_J, e.jacobian
         else:
             hi = mid
     return lo
 
 
-_WORKER: ContactPlant | None = None
-
-
-def _work(args):
-    angle, C, method, frame = args
-    assert _WORKER is not None
+def _ratio_job(cp: ContactPlant, job: tuple) -> tuple[float, float]:
+    """One direction of one row: (ratio, peak translation m or NaN), in a pool worker or here."""
+    angle, C, method, frame = job
     if method == "displacement":
-        return displacement_ratio(_WORKER, angle, C, frame=frame)
-    return force_ratio(_WORKER, angle, C), float("nan")
+        return displacement_ratio(cp, angle, C, frame=frame)
+    return force_ratio(cp, angle, C), float("nan")
 
 
 def _names(angles: np.ndarray) -> tuple[str, ...]:
@@ -181,40 +186,47 @@ def _names(angles: np.ndarray) -> tuple[str, ...]:
                  else f"dir{np.degrees(a):g}" for a in angles)
 
 
-def _run_jobs(cp: ContactPlant, jobs: list, processes: int) -> list:
-    global _WORKER
-    _WORKER = cp
-    try:
-        if processes > 1 and len(jobs) > 1:
-            with ProcessPoolExecutor(max_workers=processes, mp_context=mp.get_context("fork")) as ex:
-                return list(ex.map(_work, jobs))
-        return [_work(j) for j in jobs]
-    finally:
-        _WORKER = None
-
-
 def _check_method(method: str) -> None:
-    from ..errors import InputError
-
-    if method not in ("displacement", "force"):
+    if method not in METHODS:
         raise InputError(f"method must be 'displacement' or 'force', given {method!r}.")
 
 
-def stability_ratios(cp: ContactPlant, compression_N: float = 50.0, angles_deg=ANGLES_DEG,
+def stability_ratios(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSION_N, angles_deg=ANGLES_DEG,
                      method: str = "displacement", processes: int = 1, frame=None) -> StabilityRatios:
     """Stability ratios in the given directions (default the eight protocol directions).
 
-    ``frame`` = (n, s, a): compression axis and shear directions (default the
-    articular model's own; see :func:`displacement_ratio`).
+    ``compression_N`` in N; ``angles_deg`` in degrees (the CLI's and the
+    tables' unit); ``frame`` = (n, s, a): compression axis and shear
+    directions (default the articular model's own; see
+    :func:`displacement_ratio`).  Never cached.
     """
-    from .._checks import positive
-
     return stability_table(cp, (positive("compression_N", compression_N),), angles_deg, method, processes, frame,
                            cache=False)[0]
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
 TABLE_VERSION = 4
+
+
+def _row_entry(cp: ContactPlant, c: float, method: str, angles: np.ndarray, fr) -> str:
+    key = _cache.content_key(cp.cache_key, TABLE_VERSION, method, c, tuple(np.round(angles, 12)), fr)
+    return f"stability/row_{key}.json"
+
+
+def _row_check(c: float, method: str, k: int):
+    """The ``check`` of a cached row: this compression and method, k finite ratios (and peaks)."""
+    def check(payload) -> None:
+        if not isinstance(payload, dict) or payload.get("compression_N") != c or payload.get("method") != method:
+            raise ValueError(f"not the row of {c} N by {method}")
+        ratios = np.asarray(payload["ratios"], float)
+        if ratios.shape != (k,) or not np.all(np.isfinite(ratios)):
+            raise ValueError(f"ratios must be {k} finite numbers, found {payload['ratios']!r}")
+        if method == "displacement":
+            peaks = np.asarray(payload["peak_translation_m"], float)
+            if peaks.shape != (k,) or not np.all(np.isfinite(peaks)):
+                raise ValueError(f"peak translations must be {k} finite numbers, found "
+                                 f"{payload['peak_translation_m']!r}")
+    return check
 
 
 def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, method: str = "displacement",
@@ -227,64 +239,61 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
     compressions_N : (m,) float, N, each > 0
     angles_deg, method, frame : as :func:`stability_ratios`
     processes : worker processes for the m x k sweeps
-    cache : reuse / store each row on disk next to the plant's cached meshes
-        (keyed by the anatomy, the articular parameters, the frame, the
-        compression and :data:`TABLE_VERSION`); rows read from the cache
-        report ``wall_time_s`` 0.
+    cache : reuse / store each row in the cache (``stability/``; keyed by the
+        plant's :attr:`~.plant.ContactPlant.cache_key`, the frame, the
+        angles, the method, the compression and :data:`TABLE_VERSION`); rows
+        read from the cache report ``wall_time_s`` 0
 
     Returns
     -------
     tuple of StabilityRatios, one per compression
     """
-    import hashlib
-    import json
-
-    from .._checks import positive
-
     _check_method(method)
     Cs = [positive("compressions_N", c) for c in np.atleast_1d(np.asarray(compressions_N, float))]
     angles = np.radians(np.asarray(angles_deg, float))
     fr = None if frame is None else tuple(tuple(float(x) for x in np.asarray(v, float)) for v in frame)
-
-    def path(c: float):
-        if not cache or cp.cache_folder is None:
-            return None
-        key = hashlib.sha256(repr((TABLE_VERSION, method, c, tuple(np.round(angles, 12)), fr)).encode()).hexdigest()
-        return cp.cache_folder / f"stability_{key[:16]}.json"
+    names = _names(angles)
 
     rows: dict[float, StabilityRatios] = {}
     for c in Cs:
-        p = path(c)
-        if p is not None and p.exists():
-            d = json.loads(p.read_text())
-            rows[c] = StabilityRatios(_names(angles), angles, np.array(d["ratios"]), np.array(d["peak_translation_m"]),
-                                      c, method, 0.0)
+        d = _cache.load_json(_row_entry(cp, c, method, angles, fr), check=_row_check(c, method, len(angles))) \
+            if cache else None
+        if d is not None:
+            peaks = d["peak_translation_m"]
+            rows[c] = StabilityRatios(names=names, angles_rad=angles, ratios=np.array(d["ratios"], float),
+                                      peak_translation_m=np.array(peaks, float) if peaks is not None
+                                      else np.full(len(angles), np.nan),
+                                      compression_N=c, method=method, wall_time_s=0.0)
     todo = [c for c in Cs if c not in rows]
     if todo:
         t0 = time.perf_counter()
         jobs = [(float(a), c, method, fr) for c in todo for a in angles]
-        out = _run_jobs(cp, jobs, processes)
+        out = map_jobs(_ratio_job, jobs, state=cp, processes=processes)
         wall = (time.perf_counter() - t0) / len(todo)
         for i, c in enumerate(todo):
             o = out[i * len(angles):(i + 1) * len(angles)]
-            r = StabilityRatios(_names(angles), angles, np.array([x[0] for x in o]), np.array([x[1] for x in o]),
-                                c, method, wall)
+            r = StabilityRatios(names=names, angles_rad=angles, ratios=np.array([x[0] for x in o]),
+                                peak_translation_m=np.array([x[1] for x in o]), compression_N=c, method=method,
+                                wall_time_s=wall)
             rows[c] = r
-            p = path(c)
-            if p is not None:
-                tmp = p.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(json.dumps({"compression_N": c, "ratios": r.ratios.tolist(),
-                                           "peak_translation_m": r.peak_translation_m.tolist()}))
-                tmp.replace(p)  # atomic, so a concurrent run never reads half a file
+            if cache:
+                payload = {"compression_N": c, "method": method, "ratios": r.ratios.tolist(),
+                           "peak_translation_m": r.peak_translation_m.tolist() if method == "displacement" else None}
+                try:  # a row the loader would refuse is not stored (it would be rebuilt every time)
+                    _row_check(c, method, len(angles))(payload)
+                except ValueError as exc:
+                    log.warning("stability row at %g N not cached: %s", c, exc)
+                    continue
+                _cache.save_json(_row_entry(cp, c, method, angles, fr), payload)
     return tuple(rows[c] for c in Cs)
 
 
-def contact_criterion(cp: ContactPlant, compression_N: float = 50.0, processes: int = 2):
+def contact_criterion(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSION_N, processes: int = 2):
     """The forces stage's :class:`~shoulder_drake.forces.RatioCriterion` with this model's computed limits."""
     from ..forces.stability import RatioCriterion
 
     return RatioCriterion(stability_ratios(cp, compression_N, processes=processes).limits, name="ratio (contact model)")
 
 
-__all__ = ["StabilityRatios", "stability_ratios", "displacement_ratio", "force_ratio", "contact_criterion",
-           "ANGLES_DEG"]
+__all__ = ["StabilityRatios", "stability_ratios", "stability_table", "displacement_ratio", "force_ratio",
+           "contact_criterion", "ANGLES_DEG", "DEFAULT_COMPRESSION_N", "TABLE_VERSION"]

@@ -21,10 +21,7 @@ import numpy as np
 
 import shoulder_drake as sd
 from _plotting import parser, plt
-from shoulder_drake.contact.articular import ArticularParameters
-from shoulder_drake.contact.equilibrium import solve_equilibrium
-from shoulder_drake.contact.plant import build_plant
-from shoulder_drake.contact.stability import stability_ratios
+from shoulder_drake.contact import ArticularParameters, build_plant, solve_equilibrium, stability_ratios
 
 ANGLE = {"superior": 0, "antero-superior": 45, "anterior": 90, "antero-inferior": 135, "inferior": 180,
          "postero-inferior": 225, "posterior": 270, "postero-superior": 315}

@@ -1,4 +1,4 @@
-"""Contact benchmark (``shoulder-drake bench contact``): prints the issue's figures."""
+"""Contact benchmark (``shoulder-drake bench contact``): times the issue's figures (the CLI prints them)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from .stability import stability_ratios
 def bench_contact() -> dict:
     """Time the contact stage on the default anatomy.
 
-    * ``build_s``: plant build (articular meshes, VTK files, parsing, finalize).
+    * ``build_s``: plant build (articular meshes, cached VTK files, parsing, finalize).
     * ``equilibrium_cold_s``: one equilibrium from the reference seat, 400 N
       compression with 80 N superior shear (a mid-elevation joint reaction).
     * ``equilibrium_warm_ms``: median of 10 equilibria with the load changed

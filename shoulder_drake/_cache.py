@@ -44,6 +44,10 @@ ENV = "SHOULDER_DRAKE_CACHE"
 FORMAT = 1
 
 _WRITABLE: dict[Path, bool] = {}
+# mkstemp creates files 0600; entries get the usual 0666 & ~umask so a shared cache stays readable.
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+_MODE = 0o666 & ~_UMASK
 _FALLBACK: Path | None = None
 
 
@@ -131,6 +135,7 @@ def _atomic_write(path: Path, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, _MODE)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -245,6 +250,7 @@ def ensure_file(relative: str, write: Callable[[Path], None]) -> Path:
     try:
         write(Path(tmp))
         digest = _file_digest(Path(tmp))
+        os.chmod(tmp, _MODE)
         os.replace(tmp, target)
     except BaseException:
         try:

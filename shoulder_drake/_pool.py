@@ -11,8 +11,8 @@ parent process never stores anything in a module global for the workers to
 find; each worker keeps its own copy of the state it was initialised with.
 
 Interrupts: workers ignore SIGINT, so Ctrl-C reaches only the parent, which
-terminates the workers, cancels what is queued and re-raises
-``KeyboardInterrupt`` at once -- no worker outlives the run.
+terminates the workers and re-raises ``KeyboardInterrupt`` at once -- no
+worker outlives the run, and the pool fails whatever was still queued.
 """
 
 from __future__ import annotations
@@ -53,6 +53,22 @@ def _terminate(ex: ProcessPoolExecutor) -> None:
         p.join(timeout=1.0)
 
 
+def _forget(ex: ProcessPoolExecutor) -> None:
+    """Let the pool's manager thread finish, and drop it from the exit hook's list.
+
+    In Python 3.11 the interpreter's exit hook wakes every pool's manager
+    thread through a pipe that a pool broken by terminated workers has
+    already closed ("Exception ignored ... Bad file descriptor").
+    """
+    import concurrent.futures.process as cfp
+
+    thread = getattr(ex, "_executor_manager_thread", None)
+    if thread is not None:
+        thread.join(timeout=2.0)
+        if not thread.is_alive():
+            getattr(cfp, "_threads_wakeups", {}).pop(thread, None)
+
+
 def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None, processes: int = 1,
              on_result: Callable[[int, R], None] | None = None) -> list[R]:
     """``[fn(state, job) for job in jobs]``, in order, on up to ``processes`` worker processes.
@@ -76,13 +92,19 @@ def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None,
         return out
     ex = ProcessPoolExecutor(max_workers=min(processes, len(jobs)), initializer=_init, initargs=(fn, state))
     try:
-        for i, r in enumerate(ex.map(_call, jobs)):
-            out.append(r)
+        # Not ex.map: on an exception its iterator cancels the queued futures, which then
+        # races with the pool failing them once the workers are gone (InvalidStateError).
+        futures = [ex.submit(_call, job) for job in jobs]
+        for i, fut in enumerate(futures):
+            out.append(fut.result())
             if on_result:
-                on_result(i, r)
+                on_result(i, out[-1])
     except BaseException:
+        # Kill the workers first; the pool then fails what is queued by itself.  (Cancelling
+        # the queued futures as well races with that in Python 3.11: InvalidStateError.)
         _terminate(ex)
-        ex.shutdown(wait=False, cancel_futures=True)
+        ex.shutdown(wait=False)
+        _forget(ex)
         raise
     ex.shutdown(wait=True)
     return out

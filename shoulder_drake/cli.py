@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from typing import Sequence
@@ -497,7 +498,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print(f"shoulder-drake {args.command}: interrupted", file=sys.stderr)
-        return 130
+        # Workers are gone and outputs were never moved in; leave at once rather than wait
+        # for exit hooks (pool threads, Drake) that a Ctrl-C user should not sit through.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0

@@ -70,11 +70,11 @@ def main(argv=None) -> int:
     # Contact pressure over the glenoid.
     n, s, an = cp.articular.normal, cp.articular.superior, cp.articular.anterior
     e = solve_equilibrium(cp, np.eye(3), -400 * n + 80 * s)
-    cp.set_pose(np.eye(3), e.translation_J)
+    cp.set_pose(np.eye(3), e.translation_J_m)
     fig, ax = plt.subplots(figsize=(6.5, 7))
     vmax = max(float(ps.pressure_Pa.max()) for ps in cp.pressure_surfaces()) * 1e-6
     for ps in cp.pressure_surfaces():
-        V = ps.vertices_J
+        V = ps.vertices_J_m
         tpc = ax.tripcolor(V @ an * 1e3, V @ s * 1e3, ps.triangles, ps.pressure_Pa * 1e-6, shading="gouraud",
                            cmap="viridis", vmin=0.0, vmax=vmax)
     rim = cp.articular.outline_2d * 1e3

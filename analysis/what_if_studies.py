@@ -18,7 +18,7 @@ import numpy as np
 
 import shoulder_drake as sd
 from _plotting import parser, plt
-from shoulder_drake.studies import elevation
+from shoulder_drake.studies import elevation_study
 
 METHODS = ("asfe", "sum-stress2")
 CASES = {
@@ -43,9 +43,9 @@ def main() -> None:
     elev = np.radians(np.arange(0.0, 80.0 + 1e-9, 10.0))
     studies = {}
     for name, kw in CASES.items():
-        studies[name] = elevation(a, elev, METHODS, **kw)
+        studies[name] = elevation_study(a, elev, METHODS, **kw)
         print(f"{name}: {studies[name].timings_s['total']:.1f} s")
-    studies["fixed 50 N limits"] = elevation(a, elev, "asfe", stability_compressions_N=(50.0,))
+    studies["fixed 50 N limits"] = elevation_study(a, elev, "asfe", stability_compressions_N=(50.0,))
     with (args.out / "what_if_summary.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["case", "method", "elevation_deg", "force_status", "stable", "joint_reaction_N", "deltoid_N", "cuff_N",

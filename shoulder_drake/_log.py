@@ -90,4 +90,24 @@ def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
         yield from bar
 
 
-__all__ = ["get_logger", "configure", "progress", "ROOT"]
+class Bar:
+    """A :func:`progress` bar advanced from callbacks (pool results arrive by callback, not by iterating).
+
+    ``Bar(total, desc=..., show=True)``; ``advance(k)`` after each result, ``close()`` at the end.
+    """
+
+    def __init__(self, total: int, *, desc: str = "", show: bool = True, logger: logging.Logger | None = None):
+        self._it = iter(progress(range(total), total=total, desc=desc, logger=logger)) if show else iter(())
+        next(self._it, None)  # starts the bar at 0
+
+    def advance(self, k: int = 1) -> None:
+        for _ in range(k):
+            next(self._it, None)
+
+    def close(self) -> None:
+        close = getattr(self._it, "close", None)
+        if close is not None:
+            close()
+
+
+__all__ = ["get_logger", "configure", "progress", "Bar", "ROOT"]

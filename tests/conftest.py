@@ -58,23 +58,32 @@ def scaption_sweep(anatomy) -> list:
     return sd.wrap_many(anatomy, [sd.Pose(0.0, e, 0.0) for e in np.radians([0.0, 30.0, 60.0])])
 
 
-def write_table(path: Path, edit=None) -> Path:
-    """A copy of the packaged muscle table at ``path``, with ``edit(rows)`` applied to its rows (dicts)."""
+def default_table() -> tuple[list[dict], list[str]]:
+    """Rows (dicts of text) and column names of the packaged muscle table."""
     import csv
 
     with DEFAULT_TABLE.open(newline="", encoding="utf-8") as fh:
-        lines = fh.read().splitlines(keepends=True)
-    comments = [ln for ln in lines if ln.startswith("#")]
-    reader = csv.DictReader([ln for ln in lines if not ln.startswith("#")])
-    rows = list(reader)
-    if edit is not None:
-        edit(rows)
+        reader = csv.DictReader(fh)
+        return list(reader), list(reader.fieldnames or [])
+
+
+def write_csv(path: Path, rows, columns) -> Path:
+    """Rows (dicts) under ``columns`` as a CSV file at ``path``."""
+    import csv
+
     with path.open("w", newline="", encoding="utf-8") as fh:
-        fh.writelines(comments)
-        w = csv.DictWriter(fh, fieldnames=reader.fieldnames)
+        w = csv.DictWriter(fh, fieldnames=columns)
         w.writeheader()
         w.writerows(rows)
     return path
+
+
+def write_table(path: Path, edit=None) -> Path:
+    """A copy of the packaged muscle table at ``path``, after ``edit({id: row})`` changed its rows in place."""
+    rows, cols = default_table()
+    if edit is not None:
+        edit({r["id"]: r for r in rows})
+    return write_csv(path, rows, cols)
 
 
 @pytest.fixture

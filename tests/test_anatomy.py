@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import write_table
 import trimesh
 
 import shoulder_drake as sd
@@ -279,24 +280,6 @@ def test_arrays_are_read_only(anatomy):
 
 # -- registration quality gate ------------------------------------------------
 
-def _table(tmp_path, edit, name="t.csv"):
-    """The default table with ``edit(rows)`` applied, written to tmp_path."""
-    import csv
-
-    from shoulder_drake.anatomy.muscles import default_muscle_table_path
-
-    with default_muscle_table_path().open() as fh:
-        r = csv.DictReader(fh)
-        rows, cols = list(r), r.fieldnames
-    edit({row["id"]: row for row in rows})
-    p = tmp_path / name
-    with p.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols)
-        w.writeheader()
-        w.writerows(rows)
-    return p
-
-
 def test_default_registration_passes_the_gate(anatomy):
     reg = anatomy.registration
     assert reg.problems == () and reg.gate_skipped is False
@@ -306,7 +289,7 @@ def test_default_registration_passes_the_gate(anatomy):
 def test_misplaced_point_raises_registration_error_naming_it(tmp_path):
     from shoulder_drake.anatomy.registration import SCAPULA_RMS_LIMIT_M
 
-    p = _table(tmp_path, lambda rows: rows["SSC2"].update(org_x="2.5"))  # plausible number, wrong place
+    p = write_table(tmp_path / "t.csv", lambda rows: rows["SSC2"].update(org_x="2.5"))  # plausible, wrong place
     with pytest.raises(sd.errors.RegistrationError) as err:
         sd.load_anatomy(muscle_table=p)
     assert isinstance(err.value, sd.ModelError)
@@ -328,7 +311,7 @@ def test_insertion_next_to_origin_fails_the_humerus_gate(tmp_path):
         r["ins_x"], r["ins_y"], r["ins_z"] = str(float(r["org_x"]) + 0.002), r["org_y"], r["org_z"]
 
     with pytest.raises(sd.errors.RegistrationError, match=r"humerus RMS .* mm exceeds .*SSC2 insertion on humerus"):
-        sd.load_anatomy(muscle_table=_table(tmp_path, edit))
+        sd.load_anatomy(muscle_table=write_table(tmp_path / "t.csv", edit))
 
 
 def test_table_in_other_units_fails_on_scale(tmp_path):
@@ -338,7 +321,7 @@ def test_table_in_other_units_fails_on_scale(tmp_path):
                 r[c] = str(3.0 * float(r[c]))  # as if normalised by a third of the humerus
 
     with pytest.raises(sd.errors.RegistrationError, match=r"scale 0\.3.* outside the plausible range \[0\.5, 2\]"):
-        sd.load_anatomy(muscle_table=_table(tmp_path, edit))
+        sd.load_anatomy(muscle_table=write_table(tmp_path / "t.csv", edit))
 
 
 def test_gate_limits_analytically():

@@ -181,11 +181,7 @@ def test_asfe_infeasible_is_never_stable(anatomy, scaption_sweep):
 
 
 def _set(row_id: str, **cells):
-    def edit(rows):
-        for r in rows:
-            if r["id"] == row_id:
-                r.update({k: str(v) for k, v in cells.items()})
-    return edit
+    return lambda rows: rows[row_id].update({k: str(v) for k, v in cells.items()})
 
 
 def test_absurd_table_coordinate_is_refused_when_read(muscle_table, capsys):

@@ -57,8 +57,8 @@ def test_no_labrum_and_defect_remove_material(anatomy):
 
 
 @pytest.fixture(scope="module")
-def plant(anatomy):
-    return build_plant(anatomy)
+def plant(contact_plant):
+    return contact_plant
 
 
 def test_plant_contact_force_pushes_the_head_out(plant):
@@ -82,17 +82,17 @@ def test_equilibrium_balances_the_load(plant):
     e = solve_equilibrium(plant, np.eye(3), F)
     assert e.status == "converged"
     assert e.residual_N <= 1e-3 * np.linalg.norm(F) + 1e-9
-    assert np.allclose(e.contact_force_J, -F, atol=0.5)
+    assert np.allclose(e.contact_force_J_N, -F, atol=0.5)
     assert e.translation_mm[0] > 0  # a superior shear moves the head superiorly
     assert e.contact_area_m2 > 0 and e.peak_pressure_Pa >= e.mean_pressure_Pa > 0
-    warm = solve_equilibrium(plant, np.eye(3), F * 1.01, p0=e.translation_J, J0=e.jacobian)
+    warm = solve_equilibrium(plant, np.eye(3), F * 1.01, p0=e.translation_J_m, J0=e.jacobian)
     assert warm.status == "converged" and warm.evaluations < e.evaluations
 
 
 def _not_seated(e) -> bool:
     """Every contact number of an unseated head is NaN (it cannot be plotted as a seat)."""
-    nums = (*e.translation_mm, *e.contact_force_J, e.contact_force_N, e.contact_area_m2, e.mean_pressure_Pa,
-            e.peak_pressure_Pa, *e.center_of_pressure_J)
+    nums = (*e.translation_mm, *e.contact_force_J_N, e.contact_force_N, e.contact_area_m2, e.mean_pressure_Pa,
+            e.peak_pressure_Pa, *e.center_of_pressure_J_m)
     return not e.seated and bool(np.all(np.isnan(nums)))
 
 
@@ -102,7 +102,7 @@ def test_equilibrium_failures_are_explicit(plant):
     assert off.status == "no_contact" and _not_seated(off) and off.residual_N == pytest.approx(50.0)
     # Even warm-started at a real seat (the head touches there), no_contact reports no contact.
     seat = solve_equilibrium(plant, np.eye(3), -400 * n)
-    off = solve_equilibrium(plant, np.eye(3), 50 * n, p0=seat.translation_J)
+    off = solve_equilibrium(plant, np.eye(3), 50 * n, p0=seat.translation_J_m)
     assert off.status == "no_contact" and _not_seated(off)
     e = solve_equilibrium(plant, np.eye(3), -50 * n + 60 * a)  # shear/compression 1.2: beyond any ratio
     assert e.status == "dislocated" and _not_seated(e)
@@ -210,13 +210,13 @@ def test_damped_simulation_stays_at_the_equilibrium(anatomy, plant):
     f.p_BoBq_B = np.zeros(3)
     f.F_Bq_W = SpatialForce(np.zeros(3), F)
     dp.plant.get_applied_spatial_force_input_port().FixValue(dp.plant_context, [f])
-    dp.set_pose(np.eye(3), e.translation_J)
+    dp.set_pose(np.eye(3), e.translation_J_m)
     sim = Simulator(dp.diagram, dp.context)
     worst = 0.0
     for t in np.linspace(0.005, 0.06, 12):  # ~18 periods of the head on its cartilage
         sim.AdvanceTo(t)
         p = dp.plant.EvalBodyPoseInWorld(dp.plant_context, dp.humerus).translation()
-        worst = max(worst, float(np.linalg.norm(p - e.translation_J)))
+        worst = max(worst, float(np.linalg.norm(p - e.translation_J_m)))
     assert worst < 5e-5
 
 
@@ -241,12 +241,12 @@ def test_free_rotation_equilibrium(anatomy, plant):
     load = arm_weight(pose)
     sol = solve_qp(ForceProblem.from_paths(anatomy, paths, load), "sum-stress2")
     model = MuscleMomentModel.from_solution(paths, sol, load, pose)
-    assert np.allclose(model.force(np.eye(3)), sol.joint_reaction_J)
+    assert np.allclose(model.force(np.eye(3)), sol.joint_reaction_J_N)
     assert np.linalg.norm(model.moment(np.eye(3))) < 1e-6  # balanced by the forces stage
-    fixed = solve_equilibrium(plant, pose.R_JH, sol.joint_reaction_J)
+    fixed = solve_equilibrium(plant, pose.R_JH, sol.joint_reaction_J_N)
     free = solve_equilibrium_free(plant, pose.R_JH, model)
     assert free.status == "converged" and free.residual_moment_Nm < 0.02
-    assert np.linalg.norm(free.translation_J - fixed.translation_J) < 1e-4
+    assert np.linalg.norm(free.translation_J_m - fixed.translation_J_m) < 1e-4
     assert 0 < np.degrees(np.linalg.norm(free.rotation_rad)) < 3.0
     assert free.contact_area_m2 > 0 and free.peak_pressure_Pa > 0
 
@@ -262,7 +262,7 @@ def test_pressure_surfaces_integrate_to_the_contact_force(plant):
     assert {s.name.split("::")[-1] for s in surfaces} == {"glenoid_cartilage", "labrum"}
     total = np.zeros(3)
     for s in surfaces:
-        V, T, p = s.vertices_J, s.triangles, s.pressure_Pa
+        V, T, p = s.vertices_J_m, s.triangles, s.pressure_Pa
         assert np.all(p >= -1e-6) and T.min() >= 0 and T.max() < len(V)
         area_vectors = 0.5 * np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
         total += (p[T].mean(axis=1)[:, None] * area_vectors).sum(axis=0)

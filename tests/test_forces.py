@@ -125,21 +125,21 @@ def test_shoulder_infeasible_for_every_method(anatomy, sweep):
 
 def test_arm_weight_matches_thesis_setup():
     load = arm_weight(sd.Pose())
-    assert np.allclose(load.force_J(), [0, 0, -35.0])
-    assert np.allclose(load.moment_J(sd.Pose()), 0.0)  # hanging arm: weight through the centre
+    assert np.allclose(load.force_J_N(), [0, 0, -35.0])
+    assert np.allclose(load.moment_J_Nm(sd.Pose()), 0.0)  # hanging arm: weight through the centre
     pose = sd.Pose(0.0, np.pi / 2, 0.0)
-    g = arm_weight(pose).force_J()
+    g = arm_weight(pose).force_J_N()
     assert np.allclose(g, 35 * np.array([-np.sin(np.pi / 4), 0, -np.cos(np.pi / 4)]))  # 2:1 rhythm
     both = arm_weight(pose, hand_load_N=10.0)
-    assert np.linalg.norm(both.force_J()) == pytest.approx(45.0)
+    assert np.linalg.norm(both.force_J_N()) == pytest.approx(45.0)
 
 
 def test_tangential_load_gives_the_requested_moment():
     for axis, j in (("elevation", 0), ("plane_of_elevation", 1)):
         load = tangential_load(POSE, axis, 9.0)
-        M = POSE.motion_axes.matrix @ load.moment_J(POSE)
+        M = POSE.motion_axes.matrix @ load.moment_J_Nm(POSE)
         assert M[j] == pytest.approx(9.0) and np.abs(np.delete(M, j)).max() < 1e-12
-        assert np.linalg.norm(load.force_J()) == pytest.approx(15.0)
+        assert np.linalg.norm(load.force_J_N()) == pytest.approx(15.0)
 
 
 def test_disabled_and_weakened_muscles(anatomy, sweep):
@@ -235,7 +235,7 @@ def test_compiled_asfe_equals_the_numpy_reference(anatomy, sweep, k):
 
 def test_force_at_point_moment():
     load = force_at([0.0, 10.0, 0.0], [0.0, 0.0, -0.3])
-    assert np.allclose(load.moment_J(sd.Pose()), np.cross([0, 0, -0.3], [0, 10.0, 0]))
+    assert np.allclose(load.moment_J_Nm(sd.Pose()), np.cross([0, 0, -0.3], [0, 10.0, 0]))
 
 
 def test_load_dependent_ratio_criterion(anatomy, sweep):

@@ -31,7 +31,7 @@ def test_rows_balance_and_seat(anatomy, study):
         # The seat found by the contact stage balances the reaction the forces stage produced.
         assert r.equilibrium_status == "converged"
         assert eq.residual_N <= 1e-3 * r.joint_reaction_N + 0.01
-        assert np.linalg.norm(eq.contact_force_J + sol.joint_reaction_J_N) <= 1e-3 * r.joint_reaction_N + 0.01
+        assert np.linalg.norm(eq.contact_force_J_N + sol.joint_reaction_J_N) <= 1e-3 * r.joint_reaction_N + 0.01
         assert abs(r.translation_superior_mm) < 1.5 and abs(r.translation_anterior_mm) < 1.5
         assert r.contact_area_mm2 > 0 and r.peak_pressure_MPa > 0
         assert np.isclose(r.shear_N, np.hypot(r.superior_shear_N, r.anterior_shear_N))

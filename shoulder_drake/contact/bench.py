@@ -35,7 +35,7 @@ def bench_contact() -> dict:
     warm = []
     for k in range(10):
         t0 = time.perf_counter()
-        e = solve_equilibrium(cp, np.eye(3), F * (1 + 0.02 * (k + 1)), p0=e.translation_J, J0=e.jacobian)
+        e = solve_equilibrium(cp, np.eye(3), F * (1 + 0.02 * (k + 1)), p0=e.translation_J_m, J0=e.jacobian)
         warm.append(time.perf_counter() - t0)
     r = stability_ratios(cp, processes=2)
     return {

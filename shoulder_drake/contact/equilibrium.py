@@ -24,7 +24,7 @@ Status: ``converged`` (|r| <= max(1e-3 |F_applied|, 0.01 N), r finite): the
 head is seated.  Every other status means it is not, and the result then
 carries NaN for the translation (``translation_mm``), the contact force,
 area, pressures and centre of pressure, so a row that did not seat cannot
-be read or plotted as if it had; ``translation_J`` and ``residual_N`` stay
+be read or plotted as if it had; ``translation_J_m`` and ``residual_N`` stay
 as diagnostics (where the solver stopped, what was left unbalanced there).
 ``no_contact``: the applied force does not press the head into the glenoid,
 so no seat exists (nothing is evaluated).  ``dislocated``: the head left the
@@ -63,14 +63,14 @@ _NAN3 = (float("nan"),) * 3
 class Equilibrium:
     """Result of :func:`solve_equilibrium` (SI units; ``translation_mm`` for reports).
 
-    translation_J : (3,) m, head centre relative to the reference seat (J origin);
+    translation_J_m : (3,) m, head centre relative to the reference seat (J origin);
         when not seated, where the solver stopped (a diagnostic, not a seat)
     translation_mm : (superior, anterior, lateral) in the glenoid frame, mm (NaN when not seated)
-    contact_force_J : (3,) N on the humerus; contact_force_N its magnitude (NaN when not seated)
+    contact_force_J_N : (3,) N on the humerus; contact_force_N its magnitude (NaN when not seated)
     contact_area_m2 : m^2; mean_pressure_Pa, peak_pressure_Pa : Pa
         (NaN when not seated or when ``details`` was off)
-    center_of_pressure_J : (3,) m, area-weighted centroid of the contact surfaces (NaN likewise)
-    residual_N : N, the unbalanced force at ``translation_J``
+    center_of_pressure_J_m : (3,) m, area-weighted centroid of the contact surfaces (NaN likewise)
+    residual_N : N, the unbalanced force at ``translation_J_m``
     iterations, evaluations : Newton steps; contact evaluations
     status : one of :data:`STATUSES` (module docstring); wall_time_s : s
     jacobian : (3, 3) N/m, the Broyden Jacobian at the end (for warm starts), or None
@@ -79,14 +79,14 @@ class Equilibrium:
     residual_moment_Nm : N m, likewise
     """
 
-    translation_J: np.ndarray
+    translation_J_m: np.ndarray
     translation_mm: tuple[float, float, float]
-    contact_force_J: np.ndarray
+    contact_force_J_N: np.ndarray
     contact_force_N: float
     contact_area_m2: float
     mean_pressure_Pa: float
     peak_pressure_Pa: float
-    center_of_pressure_J: np.ndarray
+    center_of_pressure_J_m: np.ndarray
     residual_N: float
     iterations: int
     evaluations: int
@@ -109,7 +109,7 @@ class Equilibrium:
             "translation_mm": dict(zip(("superior", "anterior", "lateral"), self.translation_mm)),
             "contact_force_N": self.contact_force_N, "contact_area_mm2": self.contact_area_m2 * 1e6,
             "mean_pressure_MPa": self.mean_pressure_Pa * 1e-6, "peak_pressure_MPa": self.peak_pressure_Pa * 1e-6,
-            "center_of_pressure_m": np.asarray(self.center_of_pressure_J, float), "residual_N": self.residual_N,
+            "center_of_pressure_m": np.asarray(self.center_of_pressure_J_m, float), "residual_N": self.residual_N,
             "status": self.status, "iterations": self.iterations,
             "rotation_deg": np.degrees(np.asarray(self.rotation_rad, float)),
             "residual_moment_Nm": self.residual_moment_Nm,
@@ -146,9 +146,9 @@ def _result(cp: ContactPlant, p: np.ndarray, F: np.ndarray, infos, *, status: st
         tr, F, fn, area, mean, peak, cop = _NAN3, np.full(3, nan), nan, nan, nan, nan, np.full(3, nan)
         if rotation_rad is not None:
             rotation_rad = np.full(3, nan)
-    return Equilibrium(translation_J=readonly(p), translation_mm=tr, contact_force_J=readonly(F), contact_force_N=fn,
+    return Equilibrium(translation_J_m=readonly(p), translation_mm=tr, contact_force_J_N=readonly(F), contact_force_N=fn,
                        contact_area_m2=area, mean_pressure_Pa=mean, peak_pressure_Pa=peak,
-                       center_of_pressure_J=readonly(cop), residual_N=float(residual_N), iterations=int(iterations),
+                       center_of_pressure_J_m=readonly(cop), residual_N=float(residual_N), iterations=int(iterations),
                        evaluations=int(evaluations), status=status, wall_time_s=time.perf_counter() - t0,
                        jacobian=None if jacobian is None else readonly(jacobian),
                        rotation_rad=readonly(np.zeros(3) if rotation_rad is None else rotation_rad),
@@ -251,36 +251,36 @@ class MuscleMomentModel:
     """
 
     forces_N: np.ndarray
-    exit_points_J: np.ndarray
-    anchors_J: np.ndarray
-    load_points_J: np.ndarray
-    load_forces_J: np.ndarray
-    torque_J: np.ndarray
+    exit_points_J_m: np.ndarray
+    anchors_J_m: np.ndarray
+    load_points_J_m: np.ndarray
+    load_forces_J_N: np.ndarray
+    torque_J_Nm: np.ndarray
 
     @classmethod
     def from_solution(cls, paths, solution, load, pose) -> "MuscleMomentModel":
         r = paths.points_of_application_m
         u = paths.lines_of_action
         pts = np.array([pose.R_JH @ f.p_H for f in load.forces]).reshape(-1, 3)
-        fs = np.array([f.force_J for f in load.forces]).reshape(-1, 3)
-        return cls(np.asarray(solution.forces_N, float), r, r + 0.05 * u, pts, fs, np.asarray(load.torque_J, float))
+        fs = np.array([f.force_J_N for f in load.forces]).reshape(-1, 3)
+        return cls(np.asarray(solution.forces_N, float), r, r + 0.05 * u, pts, fs, np.asarray(load.torque_J_Nm, float))
 
     def _lines(self, dR: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r = self.exit_points_J @ dR.T  # relative to the head centre, which is at p
-        u = self.anchors_J - (p + r)
+        r = self.exit_points_J_m @ dR.T  # relative to the head centre, which is at p
+        u = self.anchors_J_m - (p + r)
         return r, u / np.linalg.norm(u, axis=1)[:, None]
 
     def force(self, dR: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
         """(3,) applied force on the humerus, N, humerus turned by dR and moved by p."""
         _, u = self._lines(dR, np.zeros(3) if p is None else p)
-        return self.forces_N @ u + self.load_forces_J.sum(0)
+        return self.forces_N @ u + self.load_forces_J_N.sum(0)
 
     def moment(self, dR: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
         """(3,) applied moment about the (moved) head centre, N m."""
         r, u = self._lines(dR, np.zeros(3) if p is None else p)
-        m = (self.forces_N[:, None] * np.cross(r, u)).sum(0) + self.torque_J
-        if len(self.load_points_J):
-            m = m + np.cross(self.load_points_J @ dR.T, self.load_forces_J).sum(0)
+        m = (self.forces_N[:, None] * np.cross(r, u)).sum(0) + self.torque_J_Nm
+        if len(self.load_points_J_m):
+            m = m + np.cross(self.load_points_J_m @ dR.T, self.load_forces_J_N).sum(0)
         return m
 
 
@@ -332,7 +332,7 @@ def solve_equilibrium_free(cp: ContactPlant, R_JH: np.ndarray, model: MuscleMome
         return np.r_[F + model.force(dR, p), M + model.moment(dR, p)], F
 
     res = newton_broyden(
-        residual, np.r_[fixed.translation_J, np.zeros(3)],
+        residual, np.r_[fixed.translation_J_m, np.zeros(3)],
         converged=lambda r: np.linalg.norm(r[:3]) <= tol_F and np.linalg.norm(r[3:]) <= tol_M,
         max_iterations=max_iterations, fd_steps=np.r_[np.full(3, 5e-6), np.full(3, 1e-4)],
         step_limits=((slice(0, 3), 2.5e-4), (slice(3, 6), max_rotation_step_rad)), linear="lstsq",

@@ -49,13 +49,13 @@ class PressureSurface:
     """One contact surface at a pose.
 
     name : the glenoid part's geometry name (``...::glenoid_cartilage`` or ``...::labrum``)
-    vertices_J : (n, 3) m, in J
+    vertices_J_m : (n, 3) m, in J
     triangles : (t, 3) int, vertex indices
     pressure_Pa : (n,) Pa, the hydroelastic pressure at the vertices
     """
 
     name: str
-    vertices_J: np.ndarray
+    vertices_J_m: np.ndarray
     triangles: np.ndarray
     pressure_Pa: np.ndarray
 
@@ -154,7 +154,7 @@ class ContactPlant:
             V = np.array([np.asarray(mesh.vertex(v)) for v in range(mesh.num_vertices())]).reshape(-1, 3)
             pr = np.array([field.EvaluateAtVertex(v) for v in range(mesh.num_vertices())])
             name = self.inspector.GetName(cs.id_N() if self.force_sign(info) > 0 else cs.id_M())
-            out.append(PressureSurface(name=name, vertices_J=V, triangles=tris, pressure_Pa=pr))
+            out.append(PressureSurface(name=name, vertices_J_m=V, triangles=tris, pressure_Pa=pr))
         return out
 
     def force_sign(self, info) -> float:

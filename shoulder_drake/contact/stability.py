@@ -35,7 +35,7 @@ import numpy as np
 from .. import _cache
 from .._checks import positive
 from .._json import jsonable
-from .._log import get_logger
+from .._log import Bar, get_logger
 from .._pool import map_jobs
 from .._repr import summary_repr
 from ..anatomy.glenoid import DIRECTION_NAMES
@@ -161,13 +161,13 @@ def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_C
     d = _direction(cp, angle)
     lo, hi = 0.0, 1.5
     seed = solve_equilibrium(cp, np.eye(3), -C * n, details=False)
-    p0, J0 = seed.translation_J, seed.jacobian
+    p0, J0 = seed.translation_J_m, seed.jacobian
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = solve_equilibrium(cp, np.eye(3), -C * n + mid * C * d, p0=p0, J0=J0, details=False,
                               max_translation_m=max_translation_m, max_iterations=60)
         if e.status == SEATED:
-            lo, p0, J0 = mid, e.translation_J, e.jacobian
+            lo, p0, J0 = mid, e.translation_J_m, e.jacobian
         else:
             hi = mid
     return lo
@@ -268,7 +268,11 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
     if todo:
         t0 = time.perf_counter()
         jobs = [(float(a), c, method, fr) for c in todo for a in angles]
-        out = map_jobs(_ratio_job, jobs, state=cp, processes=processes)
+        bar = Bar(len(jobs), desc="stability table", show=len(todo) > 1, logger=log)
+        try:
+            out = map_jobs(_ratio_job, jobs, state=cp, processes=processes, on_result=lambda i, r: bar.advance())
+        finally:
+            bar.close()
         wall = (time.perf_counter() - t0) / len(todo)
         for i, c in enumerate(todo):
             o = out[i * len(angles):(i + 1) * len(angles)]

@@ -27,11 +27,11 @@ HAND_DISTANCE_M = 0.6
 class PointForce:
     """A force F_J (3,) N, in J, applied at p_H (3,) m in the humerus frame."""
 
-    force_J: np.ndarray
+    force_J_N: np.ndarray
     p_H: np.ndarray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "force_J", finite_array("force_J (N)", self.force_J, (3,)))
+        object.__setattr__(self, "force_J_N", finite_array("force_J_N (N)", self.force_J_N, (3,)))
         object.__setattr__(self, "p_H", finite_array("p_H (m)", self.p_H, (3,)))
 
 
@@ -42,47 +42,47 @@ class Load:
     Attributes
     ----------
     forces : tuple of PointForce
-    torque_J : (3,) float, N m, a pure torque in J
+    torque_J_Nm : (3,) float, N m, a pure torque in J
     label : str
     """
 
     forces: tuple[PointForce, ...] = ()
-    torque_J: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    torque_J_Nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
     label: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "torque_J", finite_array("torque_J (N m)", self.torque_J, (3,)))
+        object.__setattr__(self, "torque_J_Nm", finite_array("torque_J_Nm (N m)", self.torque_J_Nm, (3,)))
         object.__setattr__(self, "forces", tuple(self.forces))
 
     def __add__(self, other: "Load") -> "Load":
-        return Load(self.forces + other.forces, self.torque_J + other.torque_J,
+        return Load(self.forces + other.forces, self.torque_J_Nm + other.torque_J_Nm,
                     " + ".join(x for x in (self.label, other.label) if x))
 
-    def force_J(self) -> np.ndarray:
+    def force_J_N(self) -> np.ndarray:
         """(3,) resultant external force in J, N."""
-        return np.sum([f.force_J for f in self.forces], axis=0) if self.forces else np.zeros(3)
+        return np.sum([f.force_J_N for f in self.forces], axis=0) if self.forces else np.zeros(3)
 
-    def moment_J(self, pose: Pose) -> np.ndarray:
+    def moment_J_Nm(self, pose: Pose) -> np.ndarray:
         """(3,) external moment about the joint centre in J, N m."""
-        m = np.array(self.torque_J, dtype=float)
+        m = np.array(self.torque_J_Nm, dtype=float)
         for f in self.forces:
-            m = m + np.cross(pose.R_JH @ f.p_H, f.force_J)
+            m = m + np.cross(pose.R_JH @ f.p_H, f.force_J_N)
         return m
 
 
-def force_at(force_J, p_H, label: str = "force") -> Load:
+def force_at(force_J_N, p_H, label: str = "force") -> Load:
     """A force (3,) N in J applied at p_H (3,) m in the humerus frame."""
-    return Load((PointForce(np.asarray(force_J, float), np.asarray(p_H, float)),), label=label)
+    return Load((PointForce(np.asarray(force_J_N, float), np.asarray(p_H, float)),), label=label)
 
 
-def torque(torque_J, label: str = "torque") -> Load:
+def torque(torque_J_Nm, label: str = "torque") -> Load:
     """A pure torque (3,) N m in J."""
-    return Load(torque_J=np.asarray(torque_J, float), label=label)
+    return Load(torque_J_Nm=np.asarray(torque_J_Nm, float), label=label)
 
 
-def thorax_load(force_T, p_H, pose: Pose, rhythm: float = 0.5, label: str = "force") -> Load:
+def thorax_load(force_T_N, p_H, pose: Pose, rhythm: float = 0.5, label: str = "force") -> Load:
     """A force given in the thorax frame (e.g. gravity), rotated into J by the rhythm."""
-    return force_at(thorax_to_joint(np.asarray(force_T, float), pose.elevation, rhythm), p_H, label)
+    return force_at(thorax_to_joint(np.asarray(force_T_N, float), pose.elevation, rhythm), p_H, label)
 
 
 def arm_weight(pose: Pose, weight_N: float = ARM_WEIGHT_N, distance_m: float = ARM_WEIGHT_DISTANCE_M,

@@ -163,10 +163,10 @@ class ForceProblem:
         if not isinstance(load, Load):
             raise InputError(f"load must be a shoulder_drake Load, given {type(load).__name__}.")
         axes = pose.motion_axes.matrix
-        M_J = load.moment_J(pose)
+        M_J = load.moment_J_Nm(pose)
         return cls(pose=pose, ids=tuple(ids), moment_arms_m=m, lines_of_action=u, pcsa_m2=pcsa, fmax_N=fmax,
                    rotator_cuff=rc, enabled=enabled, load=load, external_moment_Nm=axes @ M_J,
-                   external_moment_J_Nm=M_J, external_force_J_N=load.force_J(), axes=axes, glenoid=glenoid)
+                   external_moment_J_Nm=M_J, external_force_J_N=load.force_J_N(), axes=axes, glenoid=glenoid)
 
 
 __all__ = ["ForceProblem"]

@@ -69,10 +69,6 @@ class ForceSolution:
     __repr__ = summary_repr
 
     @property
-    def joint_reaction_J(self) -> np.ndarray:  # TODO(issue 10): transitional alias, removed in the naming pass
-        return self.joint_reaction_J_N
-
-    @property
     def balanced(self) -> bool:
         return self.status in BALANCED
 

@@ -24,7 +24,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .._checks import finite_array, finite_scalar, id_list, positive, positive_int
-from .._log import get_logger
+from .._log import get_logger, progress
 from .._version import __version__
 from ..anatomy.frames import Pose
 from ..anatomy.glenoid import Glenoid
@@ -180,7 +180,7 @@ def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: lis
         t0 = time.perf_counter()
         sols: dict[tuple[str, int], tuple[ForceSolution, float]] = {}
         for m in s.methods:
-            for k, prob in enumerate(problems):
+            for k, prob in enumerate(progress(problems, desc=f"forces ({m})")):
                 t1 = time.perf_counter()
                 sol = solve_forces(prob, m, crit if s.stability == "ratio" else None)
                 sols[m, k] = (sol, time.perf_counter() - t1)
@@ -205,7 +205,7 @@ def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
     rows, solutions, equilibria = [], [], []
     for m in s.methods:
         warm: tuple = (None, None)
-        for k, pose in enumerate(s.poses):
+        for k, pose in enumerate(progress(s.poses, desc=f"equilibria ({m})")):
             sol, t_f = sols[m, k]
             if s.stability == "none":  # judge by the contact model's limits anyway
                 ev = crit.evaluate(socket, sol.joint_reaction_J_N)
@@ -215,7 +215,7 @@ def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
             t1 = time.perf_counter()
             eq = solve_equilibrium(cp, np.eye(3), sol.joint_reaction_J_N, p0=warm[0], J0=warm[1])
             if eq.status == "converged":
-                warm = (eq.translation_J, eq.jacobian)
+                warm = (eq.translation_J_m, eq.jacobian)
             solutions.append(sol)
             equilibria.append(eq)
             rows.append(StudyRow(

@@ -86,7 +86,9 @@ def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", *, 
     eq = st.equilibria[0]
     R = st.paths[0].pose.R_JH
     cp = st.contact_plant  # the study's own plant: no second build
-    p = np.asarray(eq.translation_J, float) if eq.status != "no_contact" else np.zeros(3)
+    # Only a seat is drawn as one: an unseated head (dislocated, no contact, not converged)
+    # is shown at the reference seat, and the row's status says why.
+    p = np.asarray(eq.translation_J_m, float) if eq.seated else np.zeros(3)
     cp.set_pose(R, p)
     return PoseScene(anatomy=anatomy, study=st, R_JH=R, p_J=p, surfaces=tuple(cp.pressure_surfaces()))
 
@@ -182,7 +184,7 @@ def show(scene: PoseScene, meshcat=None, *, port: int | None = None):
         # Lift the patch 0.2 mm off the head along the outward normal of the
         # glenoid so it is not z-fighting with the bone surfaces.
         lift = 2e-4 * a.glenoid.normal
-        mc.SetTriangleColorMesh(f"/shoulder/contact/{name}", *_mesh(s.vertices_J + lift, s.triangles),
+        mc.SetTriangleColorMesh(f"/shoulder/contact/{name}", *_mesh(s.vertices_J_m + lift, s.triangles),
                                 np.asfortranarray(C.T))
     R = np.asarray(st.solutions[0].joint_reaction_J_N, float)
     if np.linalg.norm(R) > 0:

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .._checks import positive
-from .._log import get_logger, progress as _progress
+from .._log import Bar, get_logger
 from .._pool import map_jobs
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
@@ -137,24 +137,6 @@ def _sweep_block(w: Wrapper, job: tuple[list[int], list[Pose]]) -> list[MusclePa
     return _sweep(w, idx, poses)
 
 
-class _Bar:
-    """A :func:`shoulder_drake._log.progress` bar advanced from callbacks (pool results arrive
-    by callback, not by iterating)."""
-
-    def __init__(self, total: int, show: bool):
-        self._it = iter(_progress(range(total), total=total, desc="wrapping", logger=log)) if show else iter(())
-        next(self._it, None)  # starts the bar at 0
-
-    def advance(self, k: int) -> None:
-        for _ in range(k):
-            next(self._it, None)
-
-    def close(self) -> None:
-        close = getattr(self._it, "close", None)
-        if close is not None:
-            close()
-
-
 def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | str | None = None,
               options: WrapOptions | None = None, processes: int = 1, progress: bool | None = None
               ) -> list[MusclePaths]:
@@ -192,7 +174,7 @@ def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | 
     w.rest_nodes(idx)  # solved (or loaded) once here, then shared by every block and worker
     n = w.options.anchor_every
     blocks = [poses[s:s + n] for s in range(0, len(poses), n)]
-    bar = _Bar(len(poses), len(poses) > 20 if progress is None else bool(progress))
+    bar = Bar(len(poses), desc="wrapping", show=len(poses) > 20 if progress is None else bool(progress), logger=log)
     try:
         if processes == 1 or len(blocks) == 1:
             # In this process the bar can move pose by pose.

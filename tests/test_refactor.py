@@ -1,0 +1,49 @@
+"""The main job's numbers are unchanged by refactors (issue 10).
+
+Runs the README's main job (``shoulder-drake elevation``) and compares its
+CSV, every column except ``time_*``, with ``tests/data/main_job_222b331.csv``,
+written by the main job at commit 222b331 (before the issue-10 refactor), via
+``analysis/check_refactor.py``.  When a change moves the numbers on purpose
+(new anatomy or paths), regenerate the reference
+(``python analysis/check_refactor.py --write-reference``) and name the new
+commit here and in ``check_refactor.REFERENCE_COMMIT``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _checker():
+    spec = importlib.util.spec_from_file_location("check_refactor", ROOT / "analysis" / "check_refactor.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_main_job_matches_the_pre_refactor_csv(tmp_path):
+    chk = _checker()
+    assert chk.REFERENCE_COMMIT == "222b331" and chk.REFERENCE.name == "main_job_222b331.csv"
+    out = tmp_path / "D"
+    subprocess.run([sys.executable, "-m", "shoulder_drake.cli", "elevation", "--out", str(out), "--quiet"],
+                   check=True, timeout=900)
+    new, ref = chk.read_table(out / "elevation.csv"), chk.read_table(chk.REFERENCE)
+    assert len(new) == len(ref) == 45
+    assert chk.compare(new, ref) == []
+
+
+def test_the_comparison_can_fail():
+    chk = _checker()
+    ref = chk.read_table(chk.REFERENCE)
+    moved = [dict(r) for r in ref]
+    moved[7]["joint_reaction_N"] = str(float(moved[7]["joint_reaction_N"]) * (1 + 1e-6))
+    problems = chk.compare(moved, ref)
+    assert len(problems) == 1 and "joint_reaction_N" in problems[0]
+    # Timings are not compared.
+    moved = [dict(r, time_forces_s="9") for r in ref]
+    assert chk.compare(moved, ref) == []

@@ -129,12 +129,14 @@ def _find(relative: str) -> Path | None:
     return None
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
+def _write_then_move(path: Path, fill: Callable[[Path], None]) -> Path:
+    """``fill(tmp)`` writes a temporary file beside ``path``, which is then moved onto it atomically
+    (removed instead if ``fill`` fails)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        fill(Path(tmp))
         os.chmod(tmp, _MODE)
         os.replace(tmp, path)
     except BaseException:
@@ -144,6 +146,10 @@ def _atomic_write(path: Path, data: bytes) -> Path:
             pass
         raise
     return path
+
+
+def _atomic_write(path: Path, data: bytes) -> Path:
+    return _write_then_move(path, lambda tmp: tmp.write_bytes(data))
 
 
 def _damaged(path: Path, why: object) -> None:
@@ -244,32 +250,28 @@ def ensure_file(relative: str, write: Callable[[Path], None]) -> Path:
         except OSError as exc:
             _damaged(path, exc)
     target = write_root() / relative
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        digest = _file_digest(Path(tmp))
-        os.chmod(tmp, _MODE)
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    _atomic_write(target.with_name(target.name + ".sha256"), (digest + "\n").encode())
+    digest: list[str] = []
+
+    def fill(tmp: Path) -> None:
+        write(tmp)
+        digest.append(_file_digest(tmp))
+
+    _write_then_move(target, fill)
+    _atomic_write(target.with_name(target.name + ".sha256"), (digest[0] + "\n").encode())
     return target
 
 
 def numba_cache_dir() -> Path:
-    """Folder for numba's compiled-kernel cache (never raises: a bad cache folder falls back)."""
+    """Folder for numba's compiled-kernel cache.
+
+    Never raises (it is asked at import time): with an unusable cache folder
+    the kernels go to a temporary folder, and the folder's error is raised,
+    named, by the first cache entry the run actually needs.
+    """
     try:
         return write_root() / "numba"
-    except InputError as exc:
-        fallback = Path(tempfile.gettempdir()) / f"shoulder_drake_numba_{os.getuid() if hasattr(os, 'getuid') else 0}"
-        log.warning("%s; compiled kernels are cached in %s", exc, fallback)
-        return fallback
+    except InputError:
+        return Path(tempfile.gettempdir()) / f"shoulder_drake_numba_{os.getuid() if hasattr(os, 'getuid') else 0}"
 
 
 __all__ = ["cache_root", "write_root", "content_key", "save_arrays", "load_arrays", "save_json", "load_json",

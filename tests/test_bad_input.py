@@ -54,6 +54,8 @@ CLI_CASES = [
     ("unknown disabled id", lambda t: ["forces", "--disable", "XYZ"], "XYZ"),
     ("forces json: unknown id", lambda t: ["equilibrium", "--forces-json", _forces_file(t, '{"XYZ": 3}')], "XYZ"),
     ("forces json: negative", lambda t: ["equilibrium", "--forces-json", _forces_file(t, '{"SSP1": -3}')], ">= 0"),
+    ("forces json: absurd", lambda t: ["equilibrium", "--forces-json", _forces_file(t, '{"SSP1": 1e200}')],
+     "at most"),
     ("forces json: text", lambda t: ["equilibrium", "--forces-json", _forces_file(t, '{"SSP1": "abc"}')], "SSP1"),
     ("forces json: null", lambda t: ["equilibrium", "--forces-json", _forces_file(t, '{"SSP1": null}')], "SSP1"),
     ("forces json: NaN", lambda t: ["equilibrium", "--forces-json", _forces_file(t, '{"SSP1": NaN}')], "NaN"),
@@ -213,3 +215,89 @@ def test_garbage_stl_is_not_a_readable_mesh(tmp_path, capsys):
     p.write_bytes(np.random.default_rng(0).bytes(2000))
     assert main(["anatomy", "--humerus-mesh", str(p), "--quiet"]) == 2
     assert "not a readable mesh" in capsys.readouterr().err
+
+
+# -- caches and outputs ----------------------------------------------------------
+
+def _cli(args, env_extra, timeout=300):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, **env_extra)
+    return subprocess.run([sys.executable, "-m", "shoulder_drake.cli", *args], env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_cache_path_that_is_a_file_is_a_named_error(tmp_path):
+    f = tmp_path / "not_a_folder"
+    f.write_text("x")
+    r = _cli(["paths", "--elevation-deg", "30", "--quiet"], {"SHOULDER_DRAKE_CACHE": str(f)})
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "is a file" in lines[0] and "SHOULDER_DRAKE_CACHE" in lines[0], r.stderr
+
+
+def test_damaged_compiled_kernel_cache_is_rebuilt(tmp_path):
+    """A truncated numba cache index (UnpicklingError) and garbage code (EOFError) are rebuilt with a warning."""
+    code = ("import numpy as np; from shoulder_drake.forces._asfe_kernel import run_one_checked as f; "
+            "print(f(np.ones((2, 3)), np.ones(2), np.ones(2, bool), np.ones(2), np.zeros(3), np.zeros(2), "
+            "0.5, 0.05, 1e-3, 10, 5, 0.9)[1])")
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, SHOULDER_DRAKE_CACHE=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run():
+        return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+
+    assert run().returncode == 0
+    index = list((tmp_path / "numba").rglob("_asfe_kernel.run_one*.nbi"))
+    assert index, list(tmp_path.rglob("*"))
+    for damage in (lambda p: p.write_bytes(p.read_bytes()[:20]), lambda p: p.write_bytes(b"")):
+        damage(index[0])
+        r = run()
+        assert r.returncode == 0 and r.stdout.strip() == "0", r.stderr
+        assert "damaged" in r.stderr
+    assert run().stderr == ""  # rebuilt: the next run trusts it again
+
+
+def test_two_writers_into_one_folder_never_mix(tmp_path):
+    """Outputs move in together under a lock: the folder ends with one writer's whole set."""
+    import threading
+
+    from shoulder_drake._outputs import atomic_outputs
+
+    barrier = threading.Barrier(2)
+
+    def writer(tag: str) -> None:
+        with atomic_outputs(tmp_path / "D") as tmp:
+            (tmp / "a.txt").write_text(tag)
+            barrier.wait()
+            (tmp / "b.txt").write_text(tag)
+
+    for _ in range(20):
+        ts = [threading.Thread(target=writer, args=(t,)) for t in ("one", "two")]
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        a, b = ((tmp_path / "D" / n).read_text() for n in ("a.txt", "b.txt"))
+        assert a == b
+        assert not [p for p in (tmp_path / "D").iterdir() if p.name.endswith(".partial")]
+
+
+def test_a_failed_write_leaves_the_folder_as_it_was(tmp_path):
+    from shoulder_drake._outputs import atomic_outputs
+
+    out = tmp_path / "D"
+    with atomic_outputs(out) as tmp:
+        (tmp / "a.txt").write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_outputs(out) as tmp:
+            (tmp / "a.txt").write_text("new")
+            raise RuntimeError("figure failed")
+    assert (out / "a.txt").read_text() == "old"
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["a.txt"]

@@ -415,16 +415,20 @@ def _concurrent_equilibria(cache: Path) -> None:
         assert p.returncode == 0, err.decode()[-2000:]
 
 
-def test_concurrent_runs_share_the_mesh_cache(tmp_path):
-    """Two runs writing the articular meshes at once (the rest of the cache seeded from the user's, if filled)."""
+def test_concurrent_runs_share_the_mesh_cache(tmp_path, contact_plant):
+    """Two runs writing the articular meshes at once, five rounds, each on a cache whose articular
+    meshes are missing (the costly rest -- fields, rest routes, compiled kernel -- is seeded from this
+    session's cache, which the session's plant and paths filled)."""
     from shoulder_drake import _cache
 
-    src = None if os.environ.get("SHOULDER_DRAKE_CACHE") else _cache.cache_root()
-    for sub in ("fields", "rest_routes", "numba"):  # costly to build and not what is under test
-        if src is not None and (src / sub).is_dir():
-            shutil.copytree(src / sub, tmp_path / sub)
-    _concurrent_equilibria(tmp_path)
-    assert len(list((tmp_path / "articular").glob("*.vtk"))) == 2
+    src = _cache.cache_root()
+    for k in range(5):
+        root = tmp_path / f"round{k}"
+        for sub in ("fields", "rest_routes", "numba"):  # costly to build and not what is under test
+            if (src / sub).is_dir():
+                shutil.copytree(src / sub, root / sub)
+        _concurrent_equilibria(root)
+        assert len(list((root / "articular").glob("*.vtk"))) == 2
 
 
 @pytest.mark.slow

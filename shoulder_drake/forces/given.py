@@ -21,6 +21,11 @@ from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
 
+#: Largest force a user may give one segment, N: a thousand times any muscle's Fmax, so a typo
+#: (1e200) is refused instead of overflowing the joint reaction.
+MAX_GIVEN_FORCE_N = 1e6
+
+
 def _refuse_constant(token: str) -> float:
     raise ValueError(f"{token} is not a JSON number")
 
@@ -48,6 +53,8 @@ def parse_forces(data: object, ids: tuple[str, ...], where: str = "forces") -> d
             raise InputError(f"{where}[{k!r}] must be a finite number of newtons, given {v!r}.")
         if v < 0:
             raise InputError(f"{where}[{k!r}] must be >= 0 N (muscles only pull), given {v!r}.")
+        if v > MAX_GIVEN_FORCE_N:
+            raise InputError(f"{where}[{k!r}] must be at most {MAX_GIVEN_FORCE_N:g} N, given {v!r}.")
         out[k] = float(v)
     return out
 
@@ -76,4 +83,4 @@ def given_solution(problem: ForceProblem, forces: Mapping[str, float]) -> ForceS
     return make_solution(problem, "given", "given", F, None, 0.0)
 
 
-__all__ = ["parse_forces", "read_forces_json", "given_solution"]
+__all__ = ["parse_forces", "read_forces_json", "given_solution", "MAX_GIVEN_FORCE_N"]

@@ -418,17 +418,17 @@ def test_wrap_many_blocks_under_spawn(anatomy, monkeypatch):
 
 
 def test_progress_bar_counts_poses(anatomy, monkeypatch):
-    from shoulder_drake.wrapping import sweep
+    from shoulder_drake import _log
 
     bars = []
 
-    def fake_progress(iterable, *, total, desc, logger):
+    def fake_progress(iterable, *, total, desc, logger, min_items=2):
         bars.append([total, 0])
         for x in iterable:
             yield x
             bars[-1][1] += 1  # resumed only when the bar is advanced
 
-    monkeypatch.setattr(sweep, "_progress", fake_progress)
+    monkeypatch.setattr(_log, "progress", fake_progress)  # what the callback bar (_log.Bar) iterates
     poses = [sd.Pose.from_degrees(0, e, 0) for e in (0, 2, 4)]
     opts = sd.WrapOptions(anchor_every=2)
     for processes in (1, 2):

@@ -29,6 +29,9 @@ reference_checks, bench
 Other stages import from this package level only.
 """
 
+from .bands import (
+    BandCheck, BandRecord, BicepsCheck, ModelCurve, T8Row, fmax_weighted_mean, moment_arm_bands, read_t8,
+)
 from .distance import DistanceField, build_field
 from .solver import SolverSettings, Solved, string_path
 from .sweep import wrap, wrap_many
@@ -40,4 +43,6 @@ __all__ = [
     "DistanceField", "build_field", "MusclePath", "MusclePaths", "WrapOptions", "Wrapper",
     "get_wrapper", "string_path", "wrap", "wrap_many", "SolverSettings", "Solved", "IdentityCheck",
     "moment_arm_identity",
+    "BandCheck", "BandRecord", "BicepsCheck", "ModelCurve", "T8Row", "fmax_weighted_mean", "moment_arm_bands",
+    "read_t8",
 ]

@@ -122,7 +122,7 @@ def _add_what_if_args(p: argparse.ArgumentParser, hand_load: bool = True) -> Non
 
 
 def _articular(args: argparse.Namespace):
-    from .contact.articular import ArticularParameters
+    from .anatomy.articular import ArticularParameters
 
     version = _finite("--glenoid-version-deg", args.glenoid_version_deg, -MAX_GLENOID_TURN_DEG,
                       MAX_GLENOID_TURN_DEG, " deg")

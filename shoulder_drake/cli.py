@@ -83,7 +83,7 @@ def cmd_forces(args: argparse.Namespace) -> int:
 
 
 def cmd_equilibrium(args: argparse.Namespace) -> int:
-    from .contact.articular import ArticularParameters
+    from .anatomy.articular import ArticularParameters
     from .contact.equilibrium import MuscleMomentModel, solve_equilibrium, solve_equilibrium_free
     from .contact.plant import build_plant
     from .report import print_equilibrium
@@ -106,7 +106,7 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
 
 def cmd_stability_ratios(args: argparse.Namespace) -> int:
     from ._checks import positive_int
-    from .contact.articular import ArticularParameters
+    from .anatomy.articular import ArticularParameters
     from .contact.plant import build_plant
     from .contact.stability import stability_ratios
     from .report import print_stability_ratios

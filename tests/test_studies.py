@@ -96,7 +96,7 @@ def test_supraspinatus_tear_shifts_load_to_the_deltoid(anatomy):
 
 
 def test_labrum_removal_lowers_the_limits(anatomy):
-    from shoulder_drake.contact.articular import ArticularParameters
+    from shoulder_drake.anatomy.articular import ArticularParameters
 
     e = np.radians([30.0])
     intact = elevation_study(anatomy, e, "asfe")

@@ -12,8 +12,10 @@ import numpy as np
 from .._checks import finite_array, id_list, readonly
 from .._log import get_logger
 from .._repr import summary_repr
-from ..errors import InputError, RegistrationError
+from ..errors import InputError, ModelError, RegistrationError
 from ..resources import find_resource
+from .articular import HeadCap
+from .sheaths import Sheath, bicipital_groove
 from .bones import BoneMesh, file_sha256, load_mesh
 from .glenoid import Glenoid, detect_glenoid, label_scapula_regions
 from .muscles import SPECIFIC_TENSION_PA, MuscleSegment, read_muscle_table, default_muscle_table_path
@@ -44,6 +46,11 @@ class Anatomy:
     glenoid : Glenoid
     muscles : tuple of MuscleSegment
     registration : Registration
+    head_cap : HeadCap
+        The cartilage-covered head: the fitted sphere clipped to its
+        articular cap, in H (:class:`~.articular.HeadCap`).
+    sheaths : tuple of Sheath
+        Tunnels that hold tendons (:mod:`.sheaths`): the bicipital groove for BICL.
     """
 
     identifier: str
@@ -54,6 +61,8 @@ class Anatomy:
     glenoid: Glenoid
     muscles: tuple[MuscleSegment, ...]
     registration: Registration
+    head_cap: HeadCap | None = None
+    sheaths: tuple[Sheath, ...] = ()
 
     __repr__ = summary_repr
 
@@ -141,6 +150,7 @@ def load_anatomy(
     scapula_joint_center: np.ndarray | None = None,
     name: str | None = None,
     allow_poor_registration: bool = False,
+    warp_scapula: bool = False,
 ) -> Anatomy:
     """Load the default anatomy or a subject-specific one.
 
@@ -200,10 +210,10 @@ def load_anatomy(
     label = name or ("default" if is_default and R_J_mesh is None and scapula_joint_center is None
                      else "custom")
     hashes = (file_sha256(h_path), file_sha256(s_path), file_sha256(t_path))
-    key = (hashes, R.tobytes(), np.asarray(c_s).tobytes(), label, allow)
+    key = (hashes, R.tobytes(), np.asarray(c_s).tobytes(), label, allow, bool(warp_scapula))
     if key in _CACHE:
         return _CACHE[key]
-    anatomy = _build(h_path, s_path, t_path, R, np.asarray(c_s, float), hashes, label)
+    anatomy = _build(h_path, s_path, t_path, R, np.asarray(c_s, float), hashes, label, bool(warp_scapula))
     problems = anatomy.registration.problems
     if problems and not allow:
         raise RegistrationError(
@@ -220,8 +230,32 @@ def load_anatomy(
     return anatomy
 
 
+def _scapula_warp(scapula: BoneMesh, glenoid: Glenoid, rows, length: float, head_radius: float):
+    """The thin-plate-spline warp of the rigidly registered scapula (module :mod:`.warp`)."""
+    from .warp import FOSSA_LANDMARKS, fit_warp
+
+    si = [k for k, r in enumerate(rows) if r.origin_body == "scapula"]
+    table = np.array([rows[k].origin for k in si]).reshape(-1, 3) * length
+    near = scapula.closest(table)[0] if len(si) else np.zeros((0, 3))
+    src, disp, labels = [], [], []
+    for k, p, q in zip(si, near, table):
+        if any(np.linalg.norm(p - s_) < 1e-6 for s_ in src):  # shared origins (TMIN1/TMIN2): one landmark
+            continue
+        src.append(p)
+        disp.append(q - p)
+        labels.append(rows[k].id)
+    fossa = np.unique(scapula.refined_faces[glenoid.face_mask].ravel())
+    fossa = fossa[np.linspace(0, len(fossa) - 1, min(FOSSA_LANDMARKS, len(fossa))).astype(int)]
+    shift = (glenoid.mesh_offset_m - (head_radius + glenoid.clearance_m)) * glenoid.normal
+    for v in scapula.refined_vertices[fossa]:
+        src.append(v)
+        disp.append(shift)
+        labels.append("glenoid")
+    return fit_warp(np.array(src), np.array(disp), labels, scapula.vertices, name="scapula")
+
+
 def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndarray,
-           hashes: tuple[str, str, str], label: str) -> Anatomy:
+           hashes: tuple[str, str, str], label: str, warp_scapula: bool = True) -> Anatomy:
     rows = read_muscle_table(t_path)
     h_raw = load_mesh(h_path, "humerus_mesh")
     s_raw = load_mesh(s_path, "scapula_mesh")
@@ -245,15 +279,35 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
         np.array([r.insertion for r in on_h]).reshape(-1, 3), np.array([r.origin for r in on_s]).reshape(-1, 3),
         humerus_length, epicondyle_midpoint(hv_c))
     humerus = BoneMesh.build("humerus", hv_c @ R_h.T, h_raw.faces, str(h_path), hashes[0])
+    head_cap = HeadCap.from_mesh(head.radius, humerus.refined_vertices, humerus.trimesh.vertex_normals)
+    sheaths: tuple[Sheath, ...] = ()
+    if any(r.id == "BICL" for r in rows):
+        try:
+            sheaths = (bicipital_groove(humerus.refined_vertices, humerus.refined_faces),)
+        except ModelError as exc:  # a mesh without a recognisable groove: BICL runs free, and we say so
+            _log.warning("%s; the biceps long head is not held in a groove", exc)
     scapula = BoneMesh.build("scapula", sv_c @ R_s.T, s_raw.faces, str(s_path), hashes[1])
     elbow = R_h @ epicondyle_midpoint(hv_c)
     tilt = float(np.arctan2(np.hypot(elbow[0], elbow[1]), -elbow[2]))
 
     glenoid = detect_glenoid(scapula, head.radius)
+    length = scale * humerus_length
+    warp = None
+    if warp_scapula:
+        # 5. Warp the scapula so it carries the table's origins and a glenoid congruent with the head.
+        warp = _scapula_warp(scapula, glenoid, rows, length, head.radius)
+        scapula = BoneMesh.build("scapula", warp(scapula.vertices), s_raw.faces, str(s_path), hashes[1])
+        # The fossa moved (nearly rigidly) onto the articular position: its frame and rim, which the
+        # contact model is built on, are kept as measured before the warp; only the measured bony
+        # centre follows the mesh (same faces: the refinement keeps the face order).
+        V, F = scapula.refined_vertices, scapula.refined_faces[glenoid.face_mask]
+        area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+        centre = (V[F].mean(1) * area[:, None]).sum(0) / area.sum()
+        glenoid = dataclasses.replace(glenoid, mesh_center_m=readonly(centre),
+                                      mesh_offset_m=float(np.linalg.norm(centre)))
     scapula = scapula.with_regions(*label_scapula_regions(scapula, glenoid))
 
-    # 5. Snap attachments onto their bones.
-    length = scale * humerus_length
+    # 6. Snap attachments onto their bones.
     ins_tab = np.array([r.insertion for r in rows]) * length
     org_tab = np.array([r.origin for r in rows]) * length
     ins_snap, ins_d = ins_tab.copy(), np.zeros(len(rows))
@@ -288,11 +342,15 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
         scale=scale, humerus_length_m=humerus_length, R_JH_mesh=readonly(R_h @ R), R_J_scapula_mesh=readonly(R_s @ R),
         p_mesh_head_center=readonly(head.center @ R), p_scapula_mesh_joint_center=readonly(c_s),
         humerus_rms_m=h_rms, scapula_rms_m=s_rms, humerus_axis_tilt_rad=tilt, residuals=residuals,
+        scapula_warp_max_m=0.0 if warp is None else warp.max_displacement_m,
+        scapula_warp_min_jacobian=1.0 if warp is None else warp.min_jacobian,
         problems=registration_problems(scale, h_rms, s_rms, residuals))
-    digest = hashlib.sha256("".join(hashes).encode() + R.tobytes() + c_s.tobytes()).hexdigest()[:12]
+    digest = hashlib.sha256("".join(hashes).encode() + R.tobytes() + c_s.tobytes()
+                            + (b"warp-v1" if warp_scapula else b"")).hexdigest()[:12]
     return Anatomy(
         identifier=f"{label}@{digest}", humerus=humerus, scapula=scapula, head_center_m=readonly(np.zeros(3)),
-        head_radius_m=head.radius, glenoid=glenoid, muscles=muscles, registration=registration)
+        head_radius_m=head.radius, glenoid=glenoid, muscles=muscles, registration=registration, head_cap=head_cap,
+        sheaths=sheaths)
 
 
 __all__ = ["Anatomy", "load_anatomy", "default_mesh_path"]

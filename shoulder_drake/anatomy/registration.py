@@ -206,6 +206,10 @@ class Registration:
     problems : tuple of str
         What the quality gate found (:func:`registration_problems`); empty
         for a good fit.
+    scapula_warp_max_m, scapula_warp_min_jacobian : float
+        The non-rigid warp of the scapula onto the table (:mod:`.warp`): its
+        largest vertex displacement, m, and smallest Jacobian determinant
+        (0 and 1 without a warp).
     gate_skipped : bool
         True when the anatomy was loaded with
         ``allow_poor_registration=True``, so ``problems`` did not stop it.
@@ -223,6 +227,8 @@ class Registration:
     residuals: tuple[PointResidual, ...]
     problems: tuple[str, ...] = ()
     gate_skipped: bool = False
+    scapula_warp_max_m: float = 0.0
+    scapula_warp_min_jacobian: float = 1.0
 
     __repr__ = summary_repr
 

@@ -9,7 +9,7 @@ forces stage's directional limits.  The three solves share one
 Newton--Broyden iteration (:mod:`._newton`).
 """
 
-from .articular import ArticularModel, ArticularParameters, TetMesh, build_articular, foundation_modulus
+from ..anatomy.articular import ArticularModel, ArticularParameters, TetMesh, build_articular, foundation_modulus
 from .equilibrium import STATUSES, Equilibrium, MuscleMomentModel, solve_equilibrium, solve_equilibrium_free
 from .plant import ContactPlant, PressureSurface, build_plant
 from .stability import (

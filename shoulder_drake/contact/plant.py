@@ -30,7 +30,7 @@ from .._repr import summary_repr
 from ..anatomy.model import Anatomy
 from ..errors import InputError
 from ..resources import find_resource, sdf_dir
-from .articular import ArticularModel, ArticularParameters, TetMesh, build_articular
+from ..anatomy.articular import ArticularModel, ArticularParameters, TetMesh, build_articular
 
 if TYPE_CHECKING:
     from pydrake.geometry import SceneGraphInspector

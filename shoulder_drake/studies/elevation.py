@@ -108,7 +108,7 @@ def _resolve_load(load, hand_load_N: float) -> tuple[Callable[[Pose], Load], str
 def _validate(anatomy: Anatomy, elevations_rad, method, *, load, hand_load_N, disable, body_mass_kg, articular,
               stability, stability_margin, stability_compressions_N, processes) -> _Setup:
     """Check every argument before any work (messages name the argument, the value and what is allowed)."""
-    from ..contact.articular import ArticularParameters
+    from ..anatomy.articular import ArticularParameters
 
     if not isinstance(anatomy, Anatomy):
         raise InputError(f"anatomy must be a shoulder_drake Anatomy, given {type(anatomy).__name__}.")

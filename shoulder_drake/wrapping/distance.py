@@ -153,12 +153,15 @@ def _OFFSETS(sy: int, sz: int) -> np.ndarray:
     return _OFFSET_CACHE[key]
 
 
-def field_key(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: float) -> str:
-    """Content key of a field: construction version, mesh bytes, excluded regions, spacing and blend."""
+def field_key(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: float, solids: tuple = ()) -> str:
+    """Content key of a field: construction version, mesh bytes, excluded regions, spacing, blend and
+    the solids united with the bone."""
     parts: list[object] = ["distance_field", FIELD_VERSION, bone.name, float(spacing), CUT_BLEND_M,
                            bone.refined_vertices, bone.refined_faces, len(regions)]
     for r in regions:
         parts += [r.name, np.asarray(r.normals), np.asarray(r.offsets)]
+    if solids:  # (no entry without solids: bare-mesh keys stay as they were)
+        parts += ["solids"] + [sol.key() for sol in solids]
     return _cache.content_key(*parts)
 
 
@@ -192,7 +195,7 @@ MAX_AMBIGUOUS_FRACTION = 0.01
 
 
 def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarray,
-            check: bool = False) -> np.ndarray:
+            check: bool = False, solids: tuple = ()) -> np.ndarray:
     out = np.empty(len(pts))
     chunk = 200_000
     ambiguous = 0
@@ -208,6 +211,8 @@ def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarra
             ambiguous += int((away & (w > 0.25) & (w < 0.75)).sum())
         if regions:
             phi = csg_difference(phi, regions_signed_distance(regions, q))
+        for sol in solids:  # union with the articular solids (exact signed distances)
+            phi = np.minimum(phi, sol.signed_distance(q))
         out[s:s + chunk] = phi
     if check and far and ambiguous / far > MAX_AMBIGUOUS_FRACTION:
         raise ModelError(
@@ -218,7 +223,7 @@ def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarra
 
 
 def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
-                spacing: float = DEFAULT_SPACING_M, use_cache: bool = True) -> DistanceField:
+                spacing: float = DEFAULT_SPACING_M, use_cache: bool = True, solids: tuple = ()) -> DistanceField:
     """Build (or load from the cache) the distance field of one wrapping body.
 
     Parameters
@@ -231,6 +236,10 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
         Grid spacing.
     use_cache : bool
         Load from / save to the package cache (``fields/<body>_<key>.npz``).
+    solids : tuple
+        Solids united with the body (objects with ``signed_distance(points)`` and
+        ``key()``, in the body frame): the articular surfaces (:mod:`.obstacles`).
+        They must lie within the mesh's bounding box plus the 12 mm margin.
 
     Returns
     -------
@@ -241,7 +250,7 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
     ModelError
         If the mesh has holes too large for a reliable inside/outside test.
     """
-    key = field_key(bone, regions, spacing)
+    key = field_key(bone, regions, spacing, solids)
     rel = f"fields/{bone.name}_{key}.npz"
     lo, hi, shape = _grid(bone, spacing)
     if use_cache:
@@ -256,13 +265,13 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
     c_shape = np.ceil((hi - lo) / _COARSE_M).astype(int) + 1
     c_axes = [lo[k] + _COARSE_M * np.arange(c_shape[k]) for k in range(3)]
     c_pts = np.stack(np.meshgrid(*c_axes, indexing="ij"), -1).reshape(-1, 3)
-    coarse = _sample(bone, regions, c_pts, check=True).reshape(c_shape)
+    coarse = _sample(bone, regions, c_pts, check=True, solids=solids).reshape(c_shape)
     log.info("  %s: coarse pass %d points, %.1f s", bone.name, c_pts.shape[0], time.perf_counter() - t0)
     idx = np.stack(np.meshgrid(*[np.arange(shape[k]) * spacing / _COARSE_M for k in range(3)], indexing="ij"))
     values = ndimage.map_coordinates(coarse, idx.reshape(3, -1), order=1, mode="nearest")
     band = np.abs(values) < _BAND_M
     f_pts = lo + spacing * np.stack(np.unravel_index(np.flatnonzero(band), shape), -1)
-    values[band] = _sample(bone, regions, f_pts)
+    values[band] = _sample(bone, regions, f_pts, solids=solids)
     values = values.reshape(shape).astype(np.float32)
     coeffs = ndimage.spline_filter(values.astype(np.float64), order=3, mode="nearest")
     log.info("  %s: fine band %d points, done in %.1f s", bone.name, len(f_pts), time.perf_counter() - t0)

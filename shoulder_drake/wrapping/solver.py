@@ -184,6 +184,7 @@ def solve_strings(
     bodies: Sequence[BodyEval],
     settings: SolverSettings = SolverSettings(),
     holes: Sequence[tuple[int, np.ndarray, float]] = (),
+    tunnels: Sequence[tuple[BodyEval, np.ndarray]] = (),
 ) -> SolveResult:
     """Relax all strings from the initial nodes ``X0`` (M, 3).
 
@@ -198,6 +199,12 @@ def solve_strings(
         Per-segment balls cut out of a body (CSG difference, continuous):
         used around attachments so the string can reach a point that a
         thin edge would otherwise hide.
+    tunnels : sequence of (evaluator, members (K,) bool)
+        Per-segment constraints ``phi >= 0`` that hold a segment inside a
+        sheath (:class:`shoulder_drake.anatomy.sheaths.Sheath`), added as
+        further constraint columns after the bodies; nodes of other
+        segments are unconstrained there.  Their ``phi`` is not 1-Lipschitz
+        (the funnel), so they are always evaluated exactly.
 
     Returns
     -------
@@ -206,7 +213,8 @@ def solve_strings(
         work on the segments still moving.
     """
     X = np.array(X0, dtype=float)
-    K, M, nb = len(chain.counts), chain.n_nodes, len(bodies)
+    n_bodies = len(bodies)
+    K, M, nb = len(chain.counts), chain.n_nodes, len(bodies) + len(tunnels)
     mu, tol = settings.penalty, settings.tol_m
     iterations = np.zeros(K, np.int64)
     converged = np.zeros(K, bool)
@@ -222,6 +230,14 @@ def solve_strings(
         phi - |step| instead of a field evaluation (most nodes of long,
         free spans), so only nodes that may reach the active margin are
         evaluated."""
+        for t, (f, members) in enumerate(tunnels):
+            b = n_bodies + t
+            inside = members[chain.seg[rows]]
+            phi[rows[~inside], b] = 1.0  # not held by this sheath
+            grad[rows[~inside], b] = 0.0
+            r = rows[inside]
+            if len(r):
+                phi[r, b], grad[r, b] = f(X[r])
         for b, f in enumerate(bodies):
             if moved is None:
                 r = rows

@@ -18,6 +18,7 @@ from .._json import jsonable
 from .._repr import summary_repr
 from ..anatomy.frames import Pose
 from ..errors import InputError
+from ..anatomy.articular import ArticularParameters
 from .solver import SolverSettings
 
 #: The wrapping bodies, in the order of the fields and of ``phi``'s columns.
@@ -57,6 +58,19 @@ class WrapOptions:
         Nodes are kept this far outside the field's zero level, which
         absorbs the interpolation error of the fields (99th percentile
         0.05 mm on the humerus) so no node ends inside the exact mesh.
+    articular : ArticularParameters or None
+        The joint's articular geometry the paths wrap over, the same the
+        contact model uses (:mod:`.obstacles`): the cartilage-covered head
+        cap on the humerus, the glenoid cartilage and labrum (filled behind
+        to the bone) on the scapula.  A what-if that changes it (labrum
+        removed, version) changes both stages.  None (default, for now):
+        the bare bone meshes.  Experimental (issue 12): with it, paths that
+        cross the joint line between head and labrum (the cuff, BICL) do
+        not yet converge at every pose.
+    sheaths : bool
+        Hold segments in the anatomy's sheaths (``Anatomy.sheaths``: the
+        bicipital groove for the biceps long head).  Default off for now
+        (issue 12): BICL does not yet converge inside the groove.
     solver : SolverSettings
     """
 
@@ -70,6 +84,8 @@ class WrapOptions:
     route_ma_rate_m: float = 0.5
     origin_clearance_m: float = 5e-3
     skin_m: float = 5e-5
+    articular: ArticularParameters | None = None
+    sheaths: bool = False
     solver: SolverSettings = field(default_factory=SolverSettings)
 
 

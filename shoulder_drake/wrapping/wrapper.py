@@ -42,6 +42,8 @@ from .._checks import id_list, readonly
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
 from ..errors import InputError
+from .exits import _exit_lines
+from .obstacles import articular_solids
 from .distance import DistanceField, build_field
 from .solver import BodyEval, Chain, Solved, solve_strings
 from .types import BODY_NAMES, MusclePath, WrapOptions
@@ -89,14 +91,16 @@ class Wrapper:
         self.anatomy = anatomy
         self.options = options or WrapOptions()
         self.use_cache = use_cache
+        h_solids, s_solids = articular_solids(anatomy, self.options.articular)
         self.fields: tuple[DistanceField, DistanceField] = (
-            build_field(anatomy.humerus, (), use_cache=use_cache),
-            build_field(anatomy.scapula, anatomy.scapula.exclusions, use_cache=use_cache),
+            build_field(anatomy.humerus, (), use_cache=use_cache, solids=h_solids),
+            build_field(anatomy.scapula, anatomy.scapula.exclusions, use_cache=use_cache, solids=s_solids),
         )
         self.ids = anatomy.muscle_ids
         self.A_H = np.array([m.p_H_insertion for m in anatomy.muscles])
         self.B_J = np.array([m.p_J_origin for m in anatomy.muscles])
         self.d_H = np.array([m.initial_direction for m in anatomy.muscles])
+        self.sheaths = tuple(anatomy.sheaths) if self.options.sheaths else ()
         self.origin_holes = np.array([m.p_J_origin if m.origin_body == "scapula" else np.full(3, np.nan)
                                       for m in anatomy.muscles])
         init = [self._initial_curve(k, n_eval=200) for k in range(len(self.ids))]
@@ -174,8 +178,39 @@ class Wrapper:
         B = self.B_J[idx]
         holes = [(1, self.origin_holes[idx], self.options.origin_clearance_m)] \
             if self.options.origin_clearance_m > 0 else []
-        res = solve_strings(chain, X0, A, B, self.bodies(R_JH), self.options.solver, holes)
+        res = solve_strings(chain, X0, A, B, self.bodies(R_JH), self.options.solver, holes, self.tunnels(idx, R_JH))
         return Solved(chain, A, B, res)
+
+    def tunnels(self, idx: list[int], R_JH: np.ndarray) -> list[tuple[BodyEval, np.ndarray]]:
+        """The sheaths holding any of the segments ``idx`` as solver tunnels (evaluators in J, member masks)."""
+        out = []
+        for sh in self.sheaths:
+            members = np.array([self.ids[k] in sh.segments for k in idx])
+            if not members.any():
+                continue
+            R = R_JH if sh.body == "humerus" else np.eye(3)
+
+            def tunnel(X: np.ndarray, sh=sh, R=R):
+                phi, g = sh.evaluate(X @ R)
+                return phi, g @ R.T
+
+            out.append((tunnel, members))
+        return out
+
+    def _held(self, idx: list[int], R_JH: np.ndarray, X: np.ndarray, chain: Chain) -> np.ndarray:
+        """(M,) bool: nodes inside a humerus sheath that holds their segment (they move with the humerus)."""
+        held = np.zeros(len(X), bool)
+        for sh in self.sheaths:
+            if sh.body != "humerus":
+                continue
+            members = np.array([self.ids[k] in sh.segments for k in idx])
+            rows = np.flatnonzero(members[chain.seg])
+            if len(rows):
+                P = X[rows] @ R_JH
+                t = (sh.p_bottom - sh.p_top) / sh.length_m
+                s_ = (P - sh.p_top) @ t
+                held[rows] = (s_ >= 0) & (s_ <= sh.length_m)
+        return held
 
     def rest_key(self) -> str:
         """Content key of the rest routes: fields, options, attachments, directions and node counts."""
@@ -229,6 +264,7 @@ class Wrapper:
         """
         chain = Chain.from_counts(self.counts[idx])
         phi_h, _ = self.bodies(R_from)[0](X)
+        phi_h = np.where(self._held(idx, R_from, X, chain), -1.0, phi_h)  # sheath nodes ride with the bone
         dR = R_to @ R_from.T
         Y = X.copy()
         for j in range(len(idx)):
@@ -299,13 +335,22 @@ class Wrapper:
             touch = phi < tol
             hum = np.flatnonzero(touch[:, 0])
             e = hum.max() + 1 if len(hum) else 0  # index in pts of the last humerus contact
+            # A humerus sheath holds the string too: its last contact there may come after the bone's.
+            sheath = np.flatnonzero(touch[:, 2:].any(axis=1)) + 1 if touch.shape[1] > 2 else np.zeros(0, int)
+            at_sheath = len(sheath) > 0 and sheath.max() > e
+            if at_sheath:
+                e = int(sheath.max())
             any_touch = np.r_[False, touch.any(axis=1), True]
             q = e + 1 + int(np.argmax(any_touch[e + 1:]))  # far end of the free span
-            per.append((pts, phi, touch, e, q))
-        exits = _exit_lines(humerus, [(p[0], p[3], p[4]) for p in per])
+            per.append((pts, phi, touch, e, q, at_sheath))
+        exits = _exit_lines(humerus, [(p[0], p[3] if not p[5] else 0, p[4]) for p in per])
+        for j, p in enumerate(per):
+            if p[5]:  # leaves from the sheath wall: the node itself (the bone's tangent search does not apply)
+                u = p[0][p[4]] - p[0][p[3]]
+                exits[j] = (p[0][p[3]], u / np.linalg.norm(u))
         out = []
         for j, k in enumerate(idx):
-            pts, phi, touch, e, q = per[j]
+            pts, phi, touch, e, q, _ = per[j]
             r, u = exits[j]
             m = np.cross(r, u)
             n = len(phi)
@@ -335,74 +380,6 @@ class Wrapper:
                 out.append(f"{self.ids[k]}: origin lies {-d_org_h[j] * 1e3:.1f} mm inside the humerus at this pose")
         out += [f"{p.id}: path did not converge" for p in paths if not p.converged]
         return tuple(out)
-
-
-def _exit_lines(humerus, items, samples: int = 17) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Exit point r and line of action u for each path.
-
-    ``items`` holds (points, e, q): the polyline, the index of its last node
-    on the humerus (0 = the insertion, no contact) and the far end of the
-    free span that follows.  With contact, the discrete exit node is off the
-    true tangent point by up to a node spacing, which would make u jump by
-    ~h * curvature whenever the contact set gains or loses a node.  So the
-    tangent point T is located on the humerus surface between the exit
-    node's neighbours: points on that chord are projected onto the surface
-    (Newton steps on the distance field) and T is where the direction to
-    the free span's far end Q becomes tangent, grad phi(T) . (Q - T) = 0
-    (bracketed on samples, then refined by secant steps).  u = (Q - T)/|Q - T|.
-    """
-    out: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(items)
-    todo = []
-    for j, (pts, e, q) in enumerate(items):
-        if e == 0:
-            u = pts[1] - pts[0]
-            out[j] = (pts[0], u / np.linalg.norm(u))
-        else:
-            todo.append(j)
-    if todo:
-        P0 = np.array([items[j][0][items[j][1] - 1] for j in todo])
-        P1 = np.array([items[j][0][min(items[j][1] + 1, items[j][2])] for j in todo])
-        Q = np.array([items[j][0][items[j][2]] for j in todo])
-        s = np.linspace(0.0, 1.0, samples)
-
-        def tangency(sv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            # sv (T, S) -> surface points (T, S, 3) and g (T, S)
-            X = P0[:, None] + sv[..., None] * (P1 - P0)[:, None]
-            flat = X.reshape(-1, 3)
-            for _ in range(3):
-                ph, gr = humerus(flat)
-                flat = flat - (ph / np.maximum((gr * gr).sum(1), 1e-12))[:, None] * gr
-            ph, gr = humerus(flat)
-            X = flat.reshape(X.shape)
-            d = Q[:, None] - X
-            g = (gr.reshape(X.shape) * d).sum(-1) / np.maximum(np.linalg.norm(d, axis=-1), 1e-12)
-            return X, g
-
-        S = np.tile(s, (len(todo), 1))
-        X, g = tangency(S)
-        # Last sample where the direction to Q still points into the surface (g <= 0).
-        neg = g <= 0.0
-        lo = np.where(neg.any(1), samples - 1 - np.argmax(neg[:, ::-1], axis=1), 0)
-        lo = np.minimum(lo, samples - 2)
-        a, b = s[lo], s[lo + 1]
-        ga, gb = g[np.arange(len(todo)), lo], g[np.arange(len(todo)), lo + 1]
-        bracketed = (ga <= 0) & (gb > 0)
-        for _ in range(4):
-            c = np.where(bracketed, a - ga * (b - a) / np.where(gb - ga == 0, 1.0, gb - ga), a)
-            c = np.clip(c, np.minimum(a, b), np.maximum(a, b))
-            _, gc = tangency(c[:, None])
-            gc = gc[:, 0]
-            left = gc <= 0
-            a, ga = np.where(left, c, a), np.where(left, gc, ga)
-            b, gb = np.where(left, b, c), np.where(left, gb, gc)
-        T, _ = tangency(np.where(bracketed, 0.5 * (a + b), 0.5)[:, None])
-        T = T[:, 0]
-        for i, j in enumerate(todo):
-            pts, e, q = items[j]
-            r = T[i] if bracketed[i] else pts[e]
-            u = Q[i] - r
-            out[j] = (r, u / np.linalg.norm(u))
-    return out  # type: ignore[return-value]
 
 
 _WRAPPERS: dict[tuple, Wrapper] = {}

@@ -1,4 +1,8 @@
-"""Articular geometry of the glenohumeral joint as tetrahedral meshes (no pydrake).
+"""Articular geometry of the glenohumeral joint: cartilage and labrum as tetrahedral meshes (no pydrake).
+
+Part of the anatomy: the contact stage meshes it for Drake, and the wrapping
+stage wraps over the same surfaces (:func:`socket_solid`), so one joint is
+seen the same way by both.
 
 Head: the fitted head sphere (radius R_h, centre = J's origin at rest),
 rigid in the contact model.
@@ -47,10 +51,74 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import Delaunay
 
-from ..anatomy.glenoid import Glenoid
-from ..anatomy.frames import rot_y, rot_z
+from .frames import rot_y, rot_z
+from .glenoid import Glenoid
 from .._repr import summary_repr
 from ..errors import InputError
+
+
+#: Largest glenoid version or inclination change, rad (45 deg; clinical deformities reach about 30).
+MAX_TURN_RAD = float(np.radians(45.0))
+#: Half-angle of the humeral head's articular cap, rad: the cartilage covers an arc of about
+#: 160 deg of the head (a documented parameter of this model of the humerus).
+HEAD_CAP_HALF_ANGLE_RAD = float(np.radians(80.0))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
+class HeadCap:
+    """The cartilage-covered humeral head: the fitted sphere clipped to its articular cap (frame H, m).
+
+    The source humeral head is not quite round (around its equator the mesh
+    lies up to 4 mm inside its fitted sphere); where the head articulates,
+    the joint is this sphere, for the contact model and the wrapping alike.
+
+    radius_m : sphere radius (about H's origin, the head centre)
+    axis : (3,) unit articular axis, from the centre through the middle of the cap
+    half_angle_rad : the cap's half-angle about ``axis``
+    """
+
+    radius_m: float
+    axis: np.ndarray
+    half_angle_rad: float
+
+    __repr__ = summary_repr
+
+    @classmethod
+    def from_mesh(cls, radius_m: float, vertices_H: np.ndarray, normals_H: np.ndarray,
+                  half_angle_rad: float = HEAD_CAP_HALF_ANGLE_RAD) -> "HeadCap":
+        """The cap of the fitted sphere (about H's origin) where the mesh is the sphere.
+
+        The axis is the mean direction of the vertices within 1 mm of the
+        sphere whose normals are radial (cos > 0.9), trimmed to those within
+        ``half_angle_rad`` of it (a few passes), so tuberosity points that
+        happen to lie near the sphere do not pull it off the articular centre.
+        """
+        V = np.asarray(vertices_H, float)
+        N = np.asarray(normals_H, float)
+        r = np.linalg.norm(V, axis=1)
+        u = V / np.maximum(r, 1e-12)[:, None]
+        on = (np.abs(r - radius_m) < 1e-3) & ((N * u).sum(1) > 0.9)
+        if on.sum() < 8:
+            from ..errors import ModelError
+
+            raise ModelError(f"the humeral head has only {int(on.sum())} vertices on its fitted sphere.")
+        axis = u[on].mean(0)
+        for _ in range(5):
+            axis /= np.linalg.norm(axis)
+            near = on & (u @ axis > np.cos(half_angle_rad))
+            axis = u[near].mean(0)
+        return cls(radius_m=float(radius_m), axis=axis / np.linalg.norm(axis), half_angle_rad=float(half_angle_rad))
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(m,) signed distance, m (negative inside): the larger of the ball's and the cutting plane's
+        (exact away from the cut edge, a 1-Lipschitz lower bound near it)."""
+        p = np.asarray(points, float)
+        ball = np.linalg.norm(p, axis=1) - self.radius_m
+        plane = self.radius_m * np.cos(self.half_angle_rad) - p @ self.axis
+        return np.maximum(ball, plane)
+
+    def key(self) -> tuple:
+        return ("head cap", round(self.radius_m, 12), tuple(np.round(self.axis, 12)), round(self.half_angle_rad, 12))
 
 
 def foundation_modulus(E: float, nu: float) -> float:
@@ -81,6 +149,30 @@ class ArticularParameters:
     defect_depth_m: float = 0.0
     layers: int = 2
     spacing_m: float = 2.0e-3
+
+    def __post_init__(self) -> None:
+        import math
+
+        for f in ("mismatch_m", "cartilage_thickness_m", "cartilage_E_Pa", "labrum_E_Pa", "nu", "labrum_width_m",
+                  "labrum_thickness_m", "labrum_height_m", "version_rad", "inclination_rad", "defect_center_deg",
+                  "defect_half_width_deg", "defect_depth_m", "spacing_m"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"ArticularParameters.{f} must be a finite number, given {v!r}.")
+        for f in ("version_rad", "inclination_rad"):
+            if abs(getattr(self, f)) > MAX_TURN_RAD:
+                raise InputError(f"ArticularParameters.{f} must lie within +-{MAX_TURN_RAD:.4f} rad "
+                                 f"(+-{math.degrees(MAX_TURN_RAD):g} deg), given {getattr(self, f)!r}.")
+        for f in ("cartilage_thickness_m", "cartilage_E_Pa", "labrum_E_Pa", "spacing_m", "labrum_width_m",
+                  "labrum_thickness_m"):
+            if getattr(self, f) <= 0:
+                raise InputError(f"ArticularParameters.{f} must be positive, given {getattr(self, f)!r}.")
+        if self.labrum_gap_deg is not None:
+            gap = tuple(self.labrum_gap_deg)
+            if len(gap) != 2 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in gap):
+                raise InputError(f"ArticularParameters.labrum_gap_deg must be (from, to) in degrees, given "
+                                 f"{self.labrum_gap_deg!r}.")
+            object.__setattr__(self, "labrum_gap_deg", (float(gap[0]), float(gap[1])))
 
     def key(self) -> str:
         return hashlib.sha256(repr(self).encode()).hexdigest()[:16]
@@ -272,4 +364,60 @@ def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParam
                           labrum_modulus_Pa=foundation_modulus(p.labrum_E_Pa, p.nu), outline_2d=outline)
 
 
-__all__ = ["ArticularParameters", "ArticularModel", "TetMesh", "build_articular", "foundation_modulus"]
+def socket_solid(glenoid: Glenoid, head_radius: float, params: ArticularParameters | None = None, *,
+                 back_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The socket as one solid for the wrapping stage: vertices (n, 3) m in J and tetrahedra (t, 4).
+
+    Its articular face is the contact model's (:func:`build_articular`, same
+    parameters): the socket sphere over the cartilage and, with the labrum,
+    the labrum's rising lip out to its outer edge (a removed sector or a
+    defect leaves the face at the socket sphere or cut back to the rim).
+    Behind the face the solid is filled along -n, as a prism over the same
+    outline, to the plane ``back_radius_m`` from the head centre (beyond the
+    measured bony glenoid), so no path can pass between head and socket.
+    """
+    art = build_articular(glenoid, head_radius, params)
+    p = art.params
+    n, s, a = art.normal, art.superior, art.anterior
+    R_s, center = art.socket_radius_m, art.socket_center_m
+    D = head_radius + glenoid.clearance_m
+    outline = art.outline_2d
+    rim_r = np.linalg.norm(outline, axis=1)
+    ang = np.degrees(np.arctan2(outline[:, 1], outline[:, 0])) % 360
+    order = np.argsort(ang)
+    use_labrum = p.labrum and art.labrum is not None
+    scale = 1 + p.labrum_width_m / max(rim_r.mean(), 1e-6) if use_labrum else 1.0
+    pts, tris = _patch(outline * scale, p.spacing_m, lambda c: np.ones(len(c), bool))
+    th = np.degrees(np.arctan2(pts[:, 1], pts[:, 0])) % 360
+    rim_at = np.interp(th, np.r_[ang[order], ang[order][0] + 360], np.r_[rim_r[order], rim_r[order][0]])
+    frac = np.zeros(len(pts))
+    if use_labrum:
+        frac = np.clip((np.linalg.norm(pts, axis=1) - rim_at) / np.maximum((scale - 1) * rim_at, 1e-9), 0.0, 1.0)
+        if p.labrum_gap_deg is not None:  # no lip where the labrum sector is removed
+            lo, hi = (x % 360 for x in p.labrum_gap_deg)
+            gap = (th >= lo) & (th <= hi) if lo <= hi else (th >= lo) | (th <= hi)
+            frac[gap] = 0.0
+    X = -D * n + pts[:, :1] * s + pts[:, 1:2] * a - center
+    u = X / np.linalg.norm(X, axis=1)[:, None]
+    face = center + (R_s - p.labrum_height_m * frac)[:, None] * u
+    depth = back_radius_m + face @ n  # distance along -n from the face to the back plane
+    back = face - np.maximum(depth, 1e-3)[:, None] * n
+    layers = 2
+    m = len(pts)
+    V = np.concatenate([face + (back - face) * (k / layers) for k in range(layers + 1)])
+    tets = []
+    for k in range(layers):
+        lo_, hi_ = k * m, (k + 1) * m
+        for tri in tris:
+            i, j, l = sorted(tri)
+            tets += [(i + lo_, j + lo_, l + lo_, l + hi_), (i + lo_, j + lo_, l + hi_, j + hi_),
+                     (i + lo_, j + hi_, l + hi_, i + hi_)]
+    T = np.array(tets)
+    a_, b_, c_, d_ = (V[T[:, k]] for k in range(4))
+    neg = np.einsum("ij,ij->i", np.cross(b_ - a_, c_ - a_), d_ - a_) < 0
+    T[neg] = T[neg][:, [0, 2, 1, 3]]  # positive orientation; no sliver is dropped (the surface stays closed)
+    return V, T
+
+
+__all__ = ["ArticularParameters", "ArticularModel", "TetMesh", "HeadCap", "build_articular", "foundation_modulus",
+           "socket_solid", "MAX_TURN_RAD", "HEAD_CAP_HALF_ANGLE_RAD"]

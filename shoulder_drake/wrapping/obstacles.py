@@ -1,0 +1,95 @@
+"""The joint's articular surfaces as wrapping obstacles: one joint for wrapping and contact.
+
+The bone meshes were not built for contact: the source humeral head lies up
+to 4 mm inside its fitted sphere around the equator, and the bony glenoid
+sits ~31 mm from the head centre, leaving an ~8 mm gap that the contact
+model fills with cartilage and labrum placed on the head sphere (SPEC §5).
+A string wrapped over the bare meshes can run through that gap (the
+biceps long head did) or miss the round head (the posterior deltoid did).
+So the wrapping bodies carry the same articular geometry as the contact
+model:
+
+* humerus: the mesh united with the **head cap**, the fitted head sphere
+  (radius R_h about J's origin) clipped to the articular cap: the ball
+  ``|x| <= R_h`` cut by the plane ``x . a >= R_h cos(theta)`` with ``a`` the
+  articular axis and ``theta`` the cap's half-angle, both measured on the
+  points the head sphere was fitted to;
+* scapula: the mesh (without acromion and coracoid) united with the
+  **socket**, the contact model's glenoid cartilage and labrum
+  (:func:`shoulder_drake.anatomy.articular.build_articular`, the same
+  parameters: a labrum removed or a version change moves both stages)
+  extended behind to the bony glenoid, so nothing can pass between head and
+  socket.  Its articular face is the contact model's (the socket sphere and
+  the labrum's rising lip); its back lies ``SOCKET_BACK_MARGIN_M`` beyond the
+  measured bony glenoid, inside the bone.
+
+Both are exact signed distances of closed solids (the socket as a triangle
+mesh, by closest point and winding number), united with the bone's field
+by ``min`` before the fields are sampled and splined.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._cache import content_key
+from .._repr import summary_repr
+
+#: The socket block reaches this far beyond the measured bony glenoid, into the bone, m.
+SOCKET_BACK_MARGIN_M = 3e-3
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
+class Socket:
+    """The glenoid socket as a closed triangle surface in J (m): cartilage and labrum faces, filled behind.
+
+    vertices : (n, 3) m; faces : (f, 3) int, outward-oriented
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    __repr__ = summary_repr
+
+    @classmethod
+    def build(cls, glenoid, head_radius_m: float, params=None) -> "Socket":
+        """From the contact model's articular geometry (same parameters) and the measured bony glenoid."""
+        from ..anatomy.articular import socket_solid
+
+        V, T = socket_solid(glenoid, head_radius_m, params,
+                            back_radius_m=float(glenoid.mesh_offset_m) + SOCKET_BACK_MARGIN_M)
+        return cls(vertices=V, faces=_boundary(T))
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(m,) exact signed distance, m (negative inside): closest point on the surface, sign by winding number."""
+        import igl
+
+        q = np.ascontiguousarray(np.asarray(points, float))
+        V = np.ascontiguousarray(self.vertices, dtype=float)
+        F = np.ascontiguousarray(self.faces, dtype=np.int64)
+        d2, _, _ = igl.point_mesh_squared_distance(q, V, F)
+        w = np.asarray(igl.fast_winding_number(V, F, q))
+        return np.where(w > 0.5, -1.0, 1.0) * np.sqrt(np.asarray(d2))
+
+    def key(self) -> tuple:
+        return ("socket", content_key(self.vertices, self.faces))
+
+
+def articular_solids(anatomy, articular) -> tuple[tuple, tuple]:
+    """(humerus solids, scapula solids) united with the bones' fields for ``articular`` (None: none)."""
+    if articular is None:
+        return (), ()
+    cap = getattr(anatomy, "head_cap", None)
+    return ((cap,) if cap is not None else ()), (Socket.build(anatomy.glenoid, anatomy.head_radius_m, articular),)
+
+
+def _boundary(tets: np.ndarray) -> np.ndarray:
+    """Outward boundary triangles of a positively oriented tetrahedral mesh (faces used once)."""
+    # Faces of tet (a, b, c, d) with outward orientation for positive volume.
+    f = np.concatenate([tets[:, [1, 2, 3]], tets[:, [0, 3, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 1]]])
+    key = np.sort(f, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return f[counts[inv.ravel()] == 1]
+
+
+__all__ = ["Socket", "articular_solids", "SOCKET_BACK_MARGIN_M"]

@@ -247,6 +247,8 @@ def ensure_file(relative: str, write: Callable[[Path], None]) -> Path:
             if side.read_text().strip() == _file_digest(path):
                 return path
             _damaged(path, "checksum mismatch")
+        except FileNotFoundError:
+            pass  # another run is between moving the file in and writing its sidecar: write it again, same bytes
         except OSError as exc:
             _damaged(path, exc)
     target = write_root() / relative

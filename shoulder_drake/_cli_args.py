@@ -134,7 +134,10 @@ def _hand_load(args: argparse.Namespace) -> float:
 
 
 def _add_load_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("load (default: arm weight, 35 N at 0.3 m, 2:1 rhythm)")
+    from .forces.loads import ARM_WEIGHT_DISTANCE_M, ARM_WEIGHT_N
+
+    g = p.add_argument_group(f"load (default: arm weight, {ARM_WEIGHT_N:g} N at {ARM_WEIGHT_DISTANCE_M:g} m, "
+                             "2:1 rhythm)")
     x = g.add_mutually_exclusive_group()
     x.add_argument("--force-N", metavar="FX,FY,FZ", type=_vec, help="force on the humerus, N (needs --point-m)")
     x.add_argument("--torque-Nm", metavar="TX,TY,TZ", type=_vec, help="pure torque on the humerus, N m")
@@ -170,11 +173,12 @@ def _load_from_args(args: argparse.Namespace, pose):
 
 
 def _add_method_args(p: argparse.ArgumentParser, method_help: str | None = None) -> None:
-    from .forces import METHODS
+    from .forces import DEFAULT_METHOD, DEFAULT_STABILITY, METHODS
     from .forces.stability import CRITERIA
 
-    p.add_argument("--method", choices=METHODS, default="asfe", help=method_help)
-    p.add_argument("--stability", choices=CRITERIA, default="none", help="stability criterion of the forces")
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD, help=method_help)
+    p.add_argument("--stability", choices=CRITERIA, default=DEFAULT_STABILITY,
+                   help="stability criterion of the forces")
 
 
 def _print_json(rep: dict) -> None:

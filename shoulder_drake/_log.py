@@ -49,6 +49,7 @@ class _StderrHandler(logging.StreamHandler):
 
 
 _HANDLER: logging.Handler | None = None
+_LEVEL: int | None = None
 
 
 def configure(verbosity: int = 0) -> None:
@@ -56,7 +57,7 @@ def configure(verbosity: int = 0) -> None:
 
     Idempotent: calling it again only changes the level.
     """
-    global _HANDLER
+    global _HANDLER, _LEVEL
     level = {-1: logging.ERROR, 0: logging.INFO}.get(verbosity, logging.DEBUG if verbosity > 0 else logging.ERROR)
     if _HANDLER is None:
         _HANDLER = _StderrHandler()
@@ -67,8 +68,23 @@ def configure(verbosity: int = 0) -> None:
             lg.addHandler(_HANDLER)
         lg.propagate = False
         lg.setLevel(level)
+    _LEVEL = level
     # pydrake forwards its C++ log to the "drake" logger and syncs its threshold with
     # that logger's level, so Drake's INFO lines follow --quiet/--verbose too.
+
+
+def follow_drake() -> None:
+    """Re-apply the configured level to Drake's logger.
+
+    Importing pydrake resets its ``drake`` logger to INFO; the modules that
+    import pydrake call this right after, so ``--quiet`` also silences Drake.
+    """
+    if _LEVEL is not None:
+        lg = logging.getLogger("drake")
+        lg.setLevel(_LEVEL)
+        if _HANDLER is not None and _HANDLER not in lg.handlers:
+            lg.addHandler(_HANDLER)
+        lg.propagate = False
 
 
 def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
@@ -110,4 +126,4 @@ class Bar:
             close()
 
 
-__all__ = ["get_logger", "configure", "progress", "Bar", "ROOT"]
+__all__ = ["get_logger", "configure", "follow_drake", "progress", "Bar", "ROOT"]

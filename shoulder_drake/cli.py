@@ -135,7 +135,9 @@ def cmd_elevation(args: argparse.Namespace) -> int:
     params = _articular(args)
     hand = _hand_load(args)
     margin = _finite("--stability-margin", args.stability_margin, 1e-9, 1.0)
-    mass = _finite("--body-mass-kg", args.body_mass_kg, 1e-9, math.inf, " kg")
+    from .studies.elevation import MASS_RANGE_KG
+
+    mass = _finite("--body-mass-kg", args.body_mass_kg, *MASS_RANGE_KG, " kg")
     a = _anatomy(args)
     st = elevation_study(a, elev, id_list("--methods", args.methods), hand_load_N=hand,
                          disable=id_list("--disable", args.disable), articular=params, body_mass_kg=mass,
@@ -158,7 +160,11 @@ def cmd_view(args: argparse.Namespace) -> int:
     from .report import print_view
     from .studies.scene import screenshot, show, solve_pose
 
-    elevation = _finite("--elevation-deg", args.elevation_deg, 0.0, 120.0, " deg")
+    from .studies import MAX_ELEVATION_RAD
+
+    elevation = _finite("--elevation-deg", args.elevation_deg, 0.0, math.degrees(MAX_ELEVATION_RAD), " deg")
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be a TCP port in 0..65535 (0: any free one), given {args.port}.")
     params = _articular(args)
     hand = _hand_load(args)
     a = _anatomy(args)
@@ -168,11 +174,13 @@ def cmd_view(args: argparse.Namespace) -> int:
     print_view(scene, mc.web_url())
     if args.screenshot:
         png = screenshot(mc.web_url(), Path(args.screenshot))
-        print(f"screenshot: {png}", flush=True)
+        if not args.quiet:
+            print(f"screenshot: {png}", flush=True)
         if args.duration is None:
             return 0
     if args.duration is None:
-        print("serving; Ctrl-C to stop", flush=True)
+        if not args.quiet:
+            print("serving; Ctrl-C to stop", flush=True)
         try:
             while True:
                 time.sleep(3600)
@@ -217,10 +225,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from .contact.stability import DEFAULT_COMPRESSION_N
-    from .forces import METHODS
+    from .contact.stability import DEFAULT_METHOD as DEFAULT_RATIO_METHOD
+    from .contact.stability import METHODS as RATIO_METHODS
+    from .forces import DEFAULT_METHOD, METHODS
+    from .studies.scene import DEFAULT_VIEW_ELEVATION_RAD
+    from .wrapping.bench import DEFAULT_POSES
     from .studies import (
         DEFAULT_BODY_MASS_KG, DEFAULT_PROCESSES, DEFAULT_STABILITY_MARGIN, STABILITY_COMPRESSIONS_N,
     )
+    from .studies.elevation import DEFAULT_STABILITY as STUDY_STABILITY
     from .studies.elevation import STABILITY_CHOICES
 
     ap = _Parser(prog="shoulder-drake", description="Glenohumeral joint biomechanics on Drake.")
@@ -263,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
                 cmd_stability_ratios)
     p.add_argument("--compression-N", metavar="N", type=float, default=DEFAULT_COMPRESSION_N)
     p.add_argument("--no-labrum", action="store_true", help="remove the labrum")
-    p.add_argument("--method", choices=["displacement", "force"], default="displacement")
+    p.add_argument("--method", choices=RATIO_METHODS, default=DEFAULT_RATIO_METHOD)
     p.add_argument("--processes", type=int, default=DEFAULT_PROCESSES, metavar="N")
     _add_anatomy_args(p)
 
@@ -276,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=("FROM", "TO", "STEP"), help="elevations, deg (default %(default)s)")
     _add_what_if_args(p)
     p.add_argument("--body-mass-kg", type=float, default=DEFAULT_BODY_MASS_KG, metavar="KG")
-    p.add_argument("--stability", choices=STABILITY_CHOICES, default="ratio",
+    p.add_argument("--stability", choices=STABILITY_CHOICES, default=STUDY_STABILITY,
                    help="ratio: enforce the contact model's stability ratios; none: judge only")
     p.add_argument("--stability-margin", type=float, default=DEFAULT_STABILITY_MARGIN, metavar="F",
                    help="fraction of the computed stability ratio enforced (0 < F <= 1; default %(default)s)")
@@ -289,9 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_anatomy_args(p)
 
     p = command("view", "3-D Meshcat view of one pose: bones, muscle forces, contact pressure", cmd_view, json=False)
-    p.add_argument("--method", choices=METHODS, default="asfe",
+    p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                    help="force method (with the contact model's stability limits, as in the study)")
-    p.add_argument("--elevation-deg", metavar="DEG", type=float, default=45.0, help="GH elevation, scapular plane")
+    p.add_argument("--elevation-deg", metavar="DEG", type=float, default=math.degrees(DEFAULT_VIEW_ELEVATION_RAD),
+                   help="GH elevation, scapular plane")
     _add_what_if_args(p)
     p.add_argument("--port", type=int, default=None, metavar="P", help="server port (default: first free from 7000)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -301,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("bench", "measure a stage's speed targets", cmd_bench)
     p.add_argument("stage", choices=BENCHES)
-    p.add_argument("--poses", type=int, default=100, metavar="N", help="poses in the sweep (wrapping)")
+    p.add_argument("--poses", type=int, default=DEFAULT_POSES, metavar="N", help="poses in the sweep (wrapping)")
     return ap
 
 

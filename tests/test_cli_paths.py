@@ -83,6 +83,15 @@ def test_quiet_elevation_prints_nothing(tmp_path):
     assert not [p for p in (tmp_path / "D").iterdir() if p.name.endswith(".partial")]
 
 
+def test_quiet_silences_drake_too():
+    """Drake's own INFO lines (Meshcat's "listening" message) follow --quiet."""
+    r = subprocess.run([sys.executable, "-m", "shoulder_drake.cli", "view", "--elevation-deg", "30", "--port", "0",
+                        "--duration", "0", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr == "", r.stderr
+    assert "meshcat: http://localhost:" in r.stdout
+
+
 def _children(pid: int) -> list[int]:
     try:
         out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout

@@ -128,7 +128,7 @@ def foundation_modulus(E: float, nu: float) -> float:
     return E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ArticularParameters:
     """Geometry and material of the articular model (SI units)."""
 

@@ -22,11 +22,15 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import igl
 import numpy as np
 import trimesh
+
+if TYPE_CHECKING:
+    from .regions import HalfSpaceRegion
 
 from .._checks import finite_array, readonly
 from .._repr import summary_repr
@@ -221,7 +225,7 @@ class BoneMesh:
     face_region: np.ndarray
     source: str
     sha256: str
-    exclusions: tuple = ()
+    exclusions: tuple[HalfSpaceRegion, ...] = ()
 
     __repr__ = summary_repr
 

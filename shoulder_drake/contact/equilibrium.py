@@ -237,7 +237,7 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
                    iterations=res.iterations, evaluations=res.evaluations, t0=t0, jacobian=res.J, details=details)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class MuscleMomentModel:
     """Applied moment about the head centre as the humerus turns by a small rotation.
 
@@ -263,7 +263,8 @@ class MuscleMomentModel:
         u = paths.lines_of_action
         pts = np.array([pose.R_JH @ f.p_H for f in load.forces]).reshape(-1, 3)
         fs = np.array([f.force_J_N for f in load.forces]).reshape(-1, 3)
-        return cls(np.asarray(solution.forces_N, float), r, r + 0.05 * u, pts, fs, np.asarray(load.torque_J_Nm, float))
+        return cls(forces_N=np.asarray(solution.forces_N, float), exit_points_J_m=r, anchors_J_m=r + 0.05 * u,
+                   load_points_J_m=pts, load_forces_J_N=fs, torque_J_Nm=np.asarray(load.torque_J_Nm, float))
 
     def _lines(self, dR: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r = self.exit_points_J_m @ dR.T  # relative to the head centre, which is at p

@@ -206,6 +206,10 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel, CoulombFriction
     from pydrake.systems.framework import DiagramBuilder
 
+    from .._log import follow_drake
+
+    follow_drake()  # importing pydrake resets its logger's level
+
     head_resolution_m = positive("head_resolution_m", head_resolution_m)
     time_step = finite_scalar("time_step", time_step)
     dissipation_s_per_m = finite_scalar("dissipation_s_per_m", dissipation_s_per_m)

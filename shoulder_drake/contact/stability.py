@@ -50,6 +50,8 @@ ANGLES_DEG = tuple(float(a) for a in np.arange(0, 360, 45))
 #: Compression of the cadaver protocol (Lippitt et al. 1993), N: the default of every ratio function.
 DEFAULT_COMPRESSION_N = 50.0
 METHODS = ("displacement", "force")
+#: The default protocol of the ratio functions.
+DEFAULT_METHOD = "displacement"
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)

@@ -20,9 +20,13 @@ from .stability import (
 )
 
 METHODS = ("asfe",) + QP_METHODS
+#: The default force method (the thesis's algorithm).
+DEFAULT_METHOD = "asfe"
+#: The default stability criterion of a single force problem (none enforced).
+DEFAULT_STABILITY = "none"
 
 
-def solve_forces(problem: ForceProblem, method: str = "asfe", stability=None,
+def solve_forces(problem: ForceProblem, method: str = DEFAULT_METHOD, stability=DEFAULT_STABILITY,
                  params: ASFEParameters | None = None) -> ForceSolution:
     """Muscle forces by ``method`` (``asfe`` or a QP criterion), optionally stability-constrained.
 
@@ -47,7 +51,7 @@ def solve_forces(problem: ForceProblem, method: str = "asfe", stability=None,
 
 
 __all__ = [
-    "solve_forces", "METHODS", "QP_METHODS", "solve_asfe", "ASFEParameters", "given_solution", "parse_forces",
+    "solve_forces", "METHODS", "DEFAULT_METHOD", "DEFAULT_STABILITY", "QP_METHODS", "solve_asfe", "ASFEParameters", "given_solution", "parse_forces",
     "read_forces_json", "LoadDependentRatioCriterion", "solve_qp", "ForceProblem", "ForceSolution",
     "Load", "PointForce", "arm_weight", "force_at", "tangential_load", "thorax_load", "torque",
     "RatioCriterion", "GeometricCriterion", "StabilityEval", "make_criterion", "DEFAULT_LIMITS", "DIRECTION_NAMES",

@@ -41,7 +41,7 @@ def worked_case_load(name: str, pose: Pose, moment_Nm: float = 9.0) -> Load:
     raise ValueError(name)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Summary:
     """Per-solution figures for comparison tables."""
 
@@ -79,9 +79,10 @@ def co_contraction(problem: ForceProblem, sol: ForceSolution) -> tuple[float, fl
 def summarize(problem: ForceProblem, sol: ForceSolution, case: str, stability: str) -> Summary:
     order = np.argsort(-sol.forces_N)
     dom = ", ".join(f"{sol.ids[k]} {sol.forces_N[k]:.0f}" for k in order[:5] if sol.forces_N[k] > 1.0)
-    return Summary(sol.method, stability, case, sol.status, sol.joint_reaction_N, sol.stability_ratio,
-                   bool(sol.stable), sol.active_count, sol.rotator_cuff_supplement_fraction,
-                   co_contraction(problem, sol), dom, sol.wall_time_s)
+    return Summary(method=sol.method, stability=stability, case=case, status=sol.status,
+                   joint_reaction_N=sol.joint_reaction_N, stability_ratio=sol.stability_ratio, stable=bool(sol.stable),
+                   active=sol.active_count, rc_supplement=sol.rotator_cuff_supplement_fraction,
+                   co_contraction=co_contraction(problem, sol), dominant=dom, wall_time_s=sol.wall_time_s)
 
 
 def elevation_load(pose: Pose) -> Load:

@@ -23,7 +23,7 @@ ARM_WEIGHT_DISTANCE_M = 0.3
 HAND_DISTANCE_M = 0.6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PointForce:
     """A force F_J (3,) N, in J, applied at p_H (3,) m in the humerus frame."""
 
@@ -35,7 +35,7 @@ class PointForce:
         object.__setattr__(self, "p_H", finite_array("p_H (m)", self.p_H, (3,)))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Load:
     """External load on the humerus at one pose.
 
@@ -55,8 +55,8 @@ class Load:
         object.__setattr__(self, "forces", tuple(self.forces))
 
     def __add__(self, other: "Load") -> "Load":
-        return Load(self.forces + other.forces, self.torque_J_Nm + other.torque_J_Nm,
-                    " + ".join(x for x in (self.label, other.label) if x))
+        return Load(forces=self.forces + other.forces, torque_J_Nm=self.torque_J_Nm + other.torque_J_Nm,
+                    label=" + ".join(x for x in (self.label, other.label) if x))
 
     def force_J_N(self) -> np.ndarray:
         """(3,) resultant external force in J, N."""
@@ -72,7 +72,7 @@ class Load:
 
 def force_at(force_J_N, p_H, label: str = "force") -> Load:
     """A force (3,) N in J applied at p_H (3,) m in the humerus frame."""
-    return Load((PointForce(np.asarray(force_J_N, float), np.asarray(p_H, float)),), label=label)
+    return Load(forces=(PointForce(force_J_N=np.asarray(force_J_N, float), p_H=np.asarray(p_H, float)),), label=label)
 
 
 def torque(torque_J_Nm, label: str = "torque") -> Load:

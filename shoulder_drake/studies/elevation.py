@@ -26,6 +26,7 @@ import numpy as np
 from .._checks import finite_array, finite_scalar, id_list, positive, positive_int
 from .._log import get_logger, progress
 from .._version import __version__
+from ..anatomy.articular import ArticularParameters
 from ..anatomy.frames import Pose
 from ..anatomy.glenoid import Glenoid
 from ..anatomy.model import Anatomy
@@ -56,11 +57,15 @@ MAX_POSES = 2000
 
 #: Body weight used for %BW figures when none is given, kg.
 DEFAULT_BODY_MASS_KG = 75.0
+#: Body masses a study accepts, kg (a typo such as 1e300 is refused).
+MASS_RANGE_KG = (10.0, 500.0)
 
 #: Worker processes for the wrapping and stability-table sweeps.
 DEFAULT_PROCESSES = 2
 
 STABILITY_CHOICES = ("ratio", "none")
+#: The study's default: every method enforces the contact model's own ratios.
+DEFAULT_STABILITY = "ratio"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,7 +79,7 @@ class _Setup:
     load_label: str
     hand_load_N: float
     disable: tuple[str, ...]
-    articular: object
+    articular: ArticularParameters
     stability: str
     margin: float
     body_weight_N: float
@@ -108,8 +113,6 @@ def _resolve_load(load, hand_load_N: float) -> tuple[Callable[[Pose], Load], str
 def _validate(anatomy: Anatomy, elevations_rad, method, *, load, hand_load_N, disable, body_mass_kg, articular,
               stability, stability_margin, stability_compressions_N, processes) -> _Setup:
     """Check every argument before any work (messages name the argument, the value and what is allowed)."""
-    from ..anatomy.articular import ArticularParameters
-
     if not isinstance(anatomy, Anatomy):
         raise InputError(f"anatomy must be a shoulder_drake Anatomy, given {type(anatomy).__name__}.")
     methods = (method,) if isinstance(method, str) else tuple(method)
@@ -125,7 +128,10 @@ def _validate(anatomy: Anatomy, elevations_rad, method, *, load, hand_load_N, di
     margin = finite_scalar("stability_margin", stability_margin)
     if not 0.0 < margin <= 1.0:
         raise InputError(f"stability_margin must be in (0, 1], given {margin!r}.")
-    bw = positive("body_mass_kg", body_mass_kg) * 9.81
+    mass = positive("body_mass_kg", body_mass_kg)
+    if not MASS_RANGE_KG[0] <= mass <= MASS_RANGE_KG[1]:
+        raise InputError(f"body_mass_kg must lie in {MASS_RANGE_KG[0]:g}..{MASS_RANGE_KG[1]:g} kg, given {mass:g}.")
+    bw = mass * 9.81
     elev = finite_array("elevations_rad", np.atleast_1d(np.array(elevations_rad, dtype=object)), (None,))
     if len(elev) == 0:
         raise InputError("elevations_rad must hold at least one elevation, given none.")
@@ -236,7 +242,7 @@ def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
 
 def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, method: str | Sequence[str] = "asfe",
                     *, load=None, hand_load_N: float = 0.0, disable: Sequence[str] | str = (),
-                    body_mass_kg: float = DEFAULT_BODY_MASS_KG, articular=None, stability: str = "ratio",
+                    body_mass_kg: float = DEFAULT_BODY_MASS_KG, articular=None, stability: str = DEFAULT_STABILITY,
                     stability_margin: float = DEFAULT_STABILITY_MARGIN, stability_compressions_N=None,
                     processes: int = DEFAULT_PROCESSES, cache: bool = True) -> ElevationStudy:
     """Run the integrated study (module docstring) through scapular-plane elevation.

@@ -37,6 +37,8 @@ HUMERUS_ALPHA = 0.3
 TUBE_RADIUS_M = (0.6e-3, 2.4e-3)
 #: Pressure at the top of the colour scale, Pa.
 PRESSURE_SCALE_PA = 10e6
+#: The pose the view shows by default: 45 deg scapular-plane elevation, rad.
+DEFAULT_VIEW_ELEVATION_RAD = float(np.radians(45.0))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -154,6 +156,10 @@ def show(scene: PoseScene, meshcat=None, *, port: int | None = None):
     """
     from pydrake.geometry import Meshcat, MeshcatParams, Rgba
     from pydrake.math import RigidTransform, RotationMatrix
+
+    from .._log import follow_drake
+
+    follow_drake()  # importing pydrake resets its logger's level
 
     st = scene.study
     a = scene.anatomy

@@ -13,7 +13,11 @@ from .types import WrapOptions
 from .wrapper import Wrapper
 
 
-def bench_wrapping(n_poses: int = 100, max_elevation_rad: float = np.radians(120.0)) -> dict:
+#: Poses in the benchmark's warm sweep (1 deg steps).
+DEFAULT_POSES = 100
+
+
+def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.radians(120.0)) -> dict:
     """Time the wrapper on the default anatomy.
 
     * ``cold_pose_s``: a fresh :class:`Wrapper` (distance fields loaded from

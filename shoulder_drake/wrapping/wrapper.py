@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Iterable
+from typing import Iterable, NamedTuple
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -342,12 +342,12 @@ class Wrapper:
                 e = int(sheath.max())
             any_touch = np.r_[False, touch.any(axis=1), True]
             q = e + 1 + int(np.argmax(any_touch[e + 1:]))  # far end of the free span
-            per.append((pts, phi, touch, e, q, at_sheath))
-        exits = _exit_lines(humerus, [(p[0], p[3] if not p[5] else 0, p[4]) for p in per])
+            per.append(_Span(pts, phi, touch, e, q, at_sheath))
+        exits = _exit_lines(humerus, [(p.points, p.exit if not p.at_sheath else 0, p.far) for p in per])
         for j, p in enumerate(per):
-            if p[5]:  # leaves from the sheath wall: the node itself (the bone's tangent search does not apply)
-                u = p[0][p[4]] - p[0][p[3]]
-                exits[j] = (p[0][p[3]], u / np.linalg.norm(u))
+            if p.at_sheath:  # leaves from the sheath wall: the node itself (the bone's tangent search does not apply)
+                u = p.points[p.far] - p.points[p.exit]
+                exits[j] = (p.points[p.exit], u / np.linalg.norm(u))
         out = []
         for j, k in enumerate(idx):
             pts, phi, touch, e, q, _ = per[j]
@@ -380,6 +380,17 @@ class Wrapper:
                 out.append(f"{self.ids[k]}: origin lies {-d_org_h[j] * 1e3:.1f} mm inside the humerus at this pose")
         out += [f"{p.id}: path did not converge" for p in paths if not p.converged]
         return tuple(out)
+
+
+class _Span(NamedTuple):
+    """One assembled path: polyline, distances and contacts of its nodes, exit and far-end indices."""
+
+    points: np.ndarray
+    phi: np.ndarray
+    touch: np.ndarray
+    exit: int
+    far: int
+    at_sheath: bool
 
 
 _WRAPPERS: dict[tuple, Wrapper] = {}

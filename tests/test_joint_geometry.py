@@ -27,22 +27,32 @@ def test_head_cap_is_the_fitted_sphere_on_its_articular_side(anatomy):
     # The articular surface faces medially, superiorly and (retroverted) posteriorly in H at rest.
     assert cap.axis[0] < -0.3 and cap.axis[2] > 0.5 and cap.axis[1] < 0
     R = cap.radius_m
-    on_axis = np.array([0.5 * R * cap.axis, (R + 1e-3) * cap.axis, np.zeros(3)])
-    c = R * math.cos(cap.half_angle_rad)  # the cutting plane's distance from the centre
-    # Inside: the nearer of the sphere and the cutting plane; the centre lies behind the plane (outside).
-    assert np.allclose(cap.signed_distance(on_axis), [-(0.5 * R - c), 1e-3, c])
-    # Beyond the cap (the opposite side of the head) the sphere is not part of the solid.
-    assert cap.signed_distance((0.9 * R * -cap.axis)[None])[0] > 0
+    pts = np.array([0.5 * R * cap.axis, (R + 1e-3) * cap.axis])
+    assert np.allclose(cap.signed_distance(pts), [-0.5 * R, 1e-3])
+    # The taper: the full radius up to the half-angle, smoothly less beyond, the full depth at its end.
+    th = cap.half_angle_rad + np.array([0.0, 0.5, 1.0]) * cap.taper_rad
+    assert np.allclose(cap.radius_at(th), [R, R - 0.5 * cap.taper_depth_m, R - cap.taper_depth_m])
+    # Beyond the taper the cap lies inside the bone: no point of its surface there is outside the humerus.
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(4000, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    theta = np.arccos(np.clip(u @ cap.axis, -1, 1))
+    far = theta > cap.half_angle_rad + 0.75 * cap.taper_rad
+    surface = u[far] * cap.radius_at(theta[far])[:, None]
+    assert np.mean(anatomy.humerus.winding_number(surface) < 0.5) < 0.01
 
 
 @settings(max_examples=30, deadline=None)
 @given(st.tuples(*[st.floats(-0.05, 0.05)] * 3))
-def test_head_cap_distance_is_1_lipschitz(p):
-    cap = HeadCap(radius_m=0.023, axis=np.array([-0.6, -0.2, 0.77]) / np.linalg.norm([-0.6, -0.2, 0.77]),
-                  half_angle_rad=HEAD_CAP_HALF_ANGLE_RAD)
+def test_head_cap_distance_is_nearly_1_lipschitz(p):
+    cap = HeadCap(radius_m=0.023, axis=np.array([-0.6, -0.2, 0.77]) / np.linalg.norm([-0.6, -0.2, 0.77]))
     x = np.array(p)
-    d = np.random.default_rng(0).normal(size=(5, 3)) * 1e-3
-    assert np.all(np.abs(cap.signed_distance(x + d) - cap.signed_distance(x[None])) <= np.linalg.norm(d, axis=1) + 1e-12)
+    if np.linalg.norm(x) < 0.8 * cap.radius_m:  # deeper inside the head the value only says "inside"
+        x = x + 0.8 * cap.radius_m * (x / np.linalg.norm(x) if np.linalg.norm(x) > 0 else cap.axis)
+    d = np.random.default_rng(0).normal(size=(5, 3)) * 1e-4
+    # Lipschitz at most 1.2 near the surface on the taper (documented); exactly 1 on the sphere.
+    assert np.all(np.abs(cap.signed_distance(x + d) - cap.signed_distance(x[None])) <= 1.2 * np.linalg.norm(d, axis=1)
+                  + 1e-12)
 
 
 @pytest.mark.parametrize("params", [ArticularParameters(), ArticularParameters(labrum=False)])

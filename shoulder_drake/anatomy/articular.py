@@ -59,27 +59,39 @@ from ..errors import InputError
 
 #: Largest glenoid version or inclination change, rad (45 deg; clinical deformities reach about 30).
 MAX_TURN_RAD = float(np.radians(45.0))
-#: Half-angle of the humeral head's articular cap, rad: the cartilage covers an arc of about
-#: 160 deg of the head (a documented parameter of this model of the humerus).
-HEAD_CAP_HALF_ANGLE_RAD = float(np.radians(80.0))
+#: The humeral head cap is the fitted sphere up to this angle from its articular axis, rad (the
+#: cartilage covers an arc of about 160 deg of the head; a documented parameter of this model).
+HEAD_CAP_HALF_ANGLE_RAD = float(np.radians(70.0))
+#: Beyond it the cap's radius tapers smoothly (smoothstep) over this angle ...
+HEAD_CAP_TAPER_RAD = float(np.radians(60.0))
+#: ... by this depth, so the cap sinks below the bone surface (beyond ~110 deg) with no edge, m.
+HEAD_CAP_TAPER_DEPTH_M = 8e-3
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class HeadCap:
-    """The cartilage-covered humeral head: the fitted sphere clipped to its articular cap (frame H, m).
+    """The cartilage-covered humeral head: the fitted sphere on its articular side (frame H, m).
 
     The source humeral head is not quite round (around its equator the mesh
     lies up to 4 mm inside its fitted sphere); where the head articulates,
     the joint is this sphere, for the contact model and the wrapping alike.
+    The solid is ``|x| <= R(theta)`` with theta the angle from ``axis``:
+    ``R`` up to ``half_angle_rad``, then a smoothstep taper by ``taper_depth_m``
+    over ``taper_rad``, which takes the surface below the bone's (checked on
+    the default humerus: beyond 110 deg no point of it lies outside the mesh)
+    without the sharp rim a plane cut would leave (strings could not settle
+    on that edge).
 
     radius_m : sphere radius (about H's origin, the head centre)
     axis : (3,) unit articular axis, from the centre through the middle of the cap
-    half_angle_rad : the cap's half-angle about ``axis``
+    half_angle_rad, taper_rad : rad; taper_depth_m : m
     """
 
     radius_m: float
     axis: np.ndarray
-    half_angle_rad: float
+    half_angle_rad: float = HEAD_CAP_HALF_ANGLE_RAD
+    taper_rad: float = HEAD_CAP_TAPER_RAD
+    taper_depth_m: float = HEAD_CAP_TAPER_DEPTH_M
 
     __repr__ = summary_repr
 
@@ -90,8 +102,8 @@ class HeadCap:
 
         The axis is the mean direction of the vertices within 1 mm of the
         sphere whose normals are radial (cos > 0.9), trimmed to those within
-        ``half_angle_rad`` of it (a few passes), so tuberosity points that
-        happen to lie near the sphere do not pull it off the articular centre.
+        80 deg of it (a few passes), so tuberosity points that happen to lie
+        near the sphere do not pull it off the articular centre.
         """
         V = np.asarray(vertices_H, float)
         N = np.asarray(normals_H, float)
@@ -105,20 +117,27 @@ class HeadCap:
         axis = u[on].mean(0)
         for _ in range(5):
             axis /= np.linalg.norm(axis)
-            near = on & (u @ axis > np.cos(half_angle_rad))
+            near = on & (u @ axis > np.cos(np.radians(80.0)))
             axis = u[near].mean(0)
         return cls(radius_m=float(radius_m), axis=axis / np.linalg.norm(axis), half_angle_rad=float(half_angle_rad))
 
+    def radius_at(self, theta: np.ndarray) -> np.ndarray:
+        """The cap's radius (m) at angles ``theta`` (rad) from its axis."""
+        t = np.clip((np.asarray(theta, float) - self.half_angle_rad) / self.taper_rad, 0.0, 1.0)
+        return self.radius_m - self.taper_depth_m * t * t * (3.0 - 2.0 * t)
+
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """(m,) signed distance, m (negative inside): the larger of the ball's and the cutting plane's
-        (exact away from the cut edge, a 1-Lipschitz lower bound near it)."""
+        """(m,) ``|x| - R(theta)``, m (negative inside): the distance to the sphere on the articular side,
+        and an approximate one on the taper (Lipschitz at most 1.2 within 0.2 R of the surface, where
+        strings run); deeper inside the head (always inside the bone too) it only says "inside"."""
         p = np.asarray(points, float)
-        ball = np.linalg.norm(p, axis=1) - self.radius_m
-        plane = self.radius_m * np.cos(self.half_angle_rad) - p @ self.axis
-        return np.maximum(ball, plane)
+        r = np.linalg.norm(p, axis=1)
+        theta = np.arccos(np.clip((p @ self.axis) / np.maximum(r, 1e-12), -1.0, 1.0))
+        return r - self.radius_at(theta)
 
     def key(self) -> tuple:
-        return ("head cap", round(self.radius_m, 12), tuple(np.round(self.axis, 12)), round(self.half_angle_rad, 12))
+        return ("head cap v2", round(self.radius_m, 12), tuple(np.round(self.axis, 12)), round(self.half_angle_rad, 12),
+                round(self.taper_rad, 12), round(self.taper_depth_m, 12))
 
 
 def foundation_modulus(E: float, nu: float) -> float:
@@ -420,4 +439,5 @@ def socket_solid(glenoid: Glenoid, head_radius: float, params: ArticularParamete
 
 
 __all__ = ["ArticularParameters", "ArticularModel", "TetMesh", "HeadCap", "build_articular", "foundation_modulus",
-           "socket_solid", "MAX_TURN_RAD", "HEAD_CAP_HALF_ANGLE_RAD"]
+           "socket_solid", "MAX_TURN_RAD", "HEAD_CAP_HALF_ANGLE_RAD", "HEAD_CAP_TAPER_RAD",
+           "HEAD_CAP_TAPER_DEPTH_M"]

@@ -384,7 +384,7 @@ def build_articular(glenoid: Glenoid, head_radius: float, params: ArticularParam
 
 
 def socket_solid(glenoid: Glenoid, head_radius: float, params: ArticularParameters | None = None, *,
-                 back_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+                 back_radius_m: float, closed_joint_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The socket as one solid for the wrapping stage: vertices (n, 3) m in J and tetrahedra (t, 4).
 
     Its articular face is the contact model's (:func:`build_articular`, same
@@ -394,11 +394,19 @@ def socket_solid(glenoid: Glenoid, head_radius: float, params: ArticularParamete
     Behind the face the solid is filled along -n, as a prism over the same
     outline, to the plane ``back_radius_m`` from the head centre (beyond the
     measured bony glenoid), so no path can pass between head and socket.
+
+    ``closed_joint_m``: if given, the face is the sphere about the head centre
+    of radius ``head_radius - closed_joint_m`` instead of the socket sphere
+    (the labrum's lip rising from it as before): the conformity mismatch,
+    which shapes the contact patch, is closed for the wrapping, so no string
+    can slip into the thin space between head and cartilage.
     """
     art = build_articular(glenoid, head_radius, params)
     p = art.params
     n, s, a = art.normal, art.superior, art.anterior
     R_s, center = art.socket_radius_m, art.socket_center_m
+    if closed_joint_m is not None:
+        R_s, center = head_radius - float(closed_joint_m), np.zeros(3)
     D = head_radius + glenoid.clearance_m
     outline = art.outline_2d
     rim_r = np.linalg.norm(outline, axis=1)

@@ -19,9 +19,10 @@ model:
   (:func:`shoulder_drake.anatomy.articular.build_articular`, the same
   parameters: a labrum removed or a version change moves both stages)
   extended behind to the bony glenoid, so nothing can pass between head and
-  socket.  Its articular face is the contact model's (the socket sphere and
-  the labrum's rising lip); its back lies ``SOCKET_BACK_MARGIN_M`` beyond the
-  measured bony glenoid, inside the bone.
+  socket.  Its articular face is the head sphere (the contact model's 0.5 mm
+  conformity mismatch closed, :data:`CLOSED_JOINT_M`) with the contact
+  model's labrum lip rising from it; its back lies ``SOCKET_BACK_MARGIN_M``
+  beyond the measured bony glenoid, inside the bone.
 
 Both are exact signed distances of closed solids (the socket as a triangle
 mesh, by closest point and winding number), united with the bone's field
@@ -39,6 +40,9 @@ from .._repr import summary_repr
 
 #: The socket block reaches this far beyond the measured bony glenoid, into the bone, m.
 SOCKET_BACK_MARGIN_M = 3e-3
+#: The wrapping socket's face overlaps the head sphere by this much, m: the contact model's 0.5 mm
+#: conformity mismatch is closed for the wrapping, so no string slips between head and cartilage.
+CLOSED_JOINT_M = 0.3e-3
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Socket:
     """The glenoid socket as a closed triangle surface in J (m): cartilage and labrum faces, filled behind.
@@ -57,7 +61,8 @@ class Socket:
         from ..anatomy.articular import socket_solid
 
         V, T = socket_solid(glenoid, head_radius_m, params,
-                            back_radius_m=float(glenoid.mesh_offset_m) + SOCKET_BACK_MARGIN_M)
+                            back_radius_m=float(glenoid.mesh_offset_m) + SOCKET_BACK_MARGIN_M,
+                            closed_joint_m=CLOSED_JOINT_M)
         return cls(vertices=V, faces=_boundary(T))
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
@@ -92,4 +97,4 @@ def _boundary(tets: np.ndarray) -> np.ndarray:
     return f[counts[inv.ravel()] == 1]
 
 
-__all__ = ["Socket", "articular_solids", "SOCKET_BACK_MARGIN_M"]
+__all__ = ["Socket", "articular_solids", "SOCKET_BACK_MARGIN_M", "CLOSED_JOINT_M"]

@@ -92,7 +92,7 @@ def test_sheath_holds_inside_and_opens_as_a_funnel():
     pts = np.array([[0, 0, -0.02], [0.002, 0, -0.02], [0.004, 0, -0.02], [0.004, 0, 0.005]])
     phi, g = sh.evaluate(pts)
     assert phi[0] == pytest.approx(2.5e-3) and phi[1] == pytest.approx(0.5e-3) and phi[2] < 0
-    assert phi[3] > 0  # 5 mm beyond the end the funnel has opened to 7.5 mm
+    assert phi[3] > 0  # 5 mm beyond the end the cone has opened to 5 mm
     # Gradients against central differences.
     h = 1e-7
     for k in range(3):

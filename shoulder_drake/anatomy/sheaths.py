@@ -45,7 +45,9 @@ class Sheath:
     segments : ids of the segments it holds
     p_top, p_bottom : (3,) ends of its centre line
     radius_m : tunnel radius
-    funnel_m : beyond each end the radius grows by ``radius + (d / funnel)^2 * funnel``
+    funnel_slope : beyond each end the tunnel opens as a cone, its radius growing by this much per unit
+        length along the axis (a cone, not a curved funnel: its linearised constraint is exact along
+        the axis, so the solver does not overshoot at the mouths)
     """
 
     name: str
@@ -54,7 +56,7 @@ class Sheath:
     p_top: np.ndarray
     p_bottom: np.ndarray
     radius_m: float
-    funnel_m: float = 5e-3
+    funnel_slope: float = 0.5
 
     __repr__ = summary_repr
 
@@ -64,7 +66,7 @@ class Sheath:
 
     def key(self) -> tuple:
         return (self.name, self.body, self.segments, tuple(np.round(self.p_top, 12)),
-                tuple(np.round(self.p_bottom, 12)), self.radius_m, self.funnel_m)
+                tuple(np.round(self.p_bottom, 12)), self.radius_m, self.funnel_slope)
 
     def evaluate(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """phi (m,) = allowed radius - distance to the centre line (>= 0 inside), and its gradient (m, 3)."""
@@ -74,8 +76,8 @@ class Sheath:
         t = t / L
         s = (p - self.p_top) @ t
         out = np.maximum(0.0, np.maximum(-s, s - L))  # distance beyond the nearer end
-        r = self.radius_m + out * out / self.funnel_m
-        dr = 2.0 * out / self.funnel_m * np.where(s < 0, -1.0, 1.0)
+        r = self.radius_m + self.funnel_slope * out
+        dr = np.where(out > 0, self.funnel_slope, 0.0) * np.where(s < 0, -1.0, 1.0)
         perp = p - (self.p_top + s[:, None] * t)  # to the (extended) centre line
         dist = np.linalg.norm(perp, axis=1)
         phi = r - dist

@@ -190,6 +190,28 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_sdf(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from ._outputs import atomic_outputs, check_out_dir
+    from .anatomy.sdf_model import MODEL_FILE, model_package
+
+    out = check_out_dir(args.out, "--out")  # before any work
+    params = _articular(args)
+    a = _anatomy(args)
+    model = model_package(a, params)
+    with atomic_outputs(out) as tmp:
+        model.write(tmp)
+    files = [out / rel for rel in model.files]
+    if args.json:
+        _print_json({"model": str(out / MODEL_FILE), "files": [str(f) for f in files], "anatomy": a.identifier,
+                     "articular": asdict(model.articular.params), "package_key": model.key})
+    elif not args.quiet:
+        print(f"model package of anatomy {a.identifier} in {out} ({len(files)} files); load {out / MODEL_FILE} "
+              f"with any Drake Parser")
+    return 0
+
+
 BENCHES = ("wrapping", "forces", "contact", "study")
 
 
@@ -311,6 +333,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="serve for S seconds (default: until Ctrl-C)")
     p.add_argument("--screenshot", metavar="PNG", help="save a headless-Chromium screenshot of the page")
+    _add_anatomy_args(p)
+
+    p = command("export-sdf", "write the SDFormat model package (bones, meshes, hydroelastic joint) for Drake",
+                cmd_export_sdf)
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder (package.xml, shoulder.sdf, meshes/)")
+    g = p.add_argument_group("what-ifs")
+    g.add_argument("--no-labrum", action="store_true", help="remove the labrum")
+    g.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
     _add_anatomy_args(p)
 
     p = command("bench", "measure a stage's speed targets", cmd_bench)

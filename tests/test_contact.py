@@ -358,22 +358,26 @@ def test_damaged_stability_rows_are_rebuilt(plant, tmp_path, monkeypatch, warnin
     assert len(calls) == 4  # the rebuilt row is valid again
 
 
-def test_damaged_mesh_files_are_rebuilt(anatomy, plant, tmp_path, monkeypatch, warnings_seen):
+def test_damaged_model_files_are_rebuilt(anatomy, plant, tmp_path, monkeypatch, warnings_seen):
+    """A what-if's model package is written once into the cache, reused, and rebuilt when damaged."""
     monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
-    build_plant(anatomy)
-    files = sorted((tmp_path / "articular").glob("*.vtk"))
-    assert [f.name.split("_")[0] for f in files] == ["glenoid", "labrum"]
+    params = ArticularParameters(labrum_gap_deg=(200.0, 240.0))  # a posterior-inferior sector: the pose below
+    first = build_plant(anatomy, params)
+    assert first.model_dir.parent == tmp_path / "models"
+    files = sorted((first.model_dir / "meshes").glob("*.vtk"))
+    assert [f.name for f in files] == ["glenoid_cartilage.vtk", "labrum.vtk"]
     stamps = [f.stat().st_mtime_ns for f in files]
-    again = build_plant(anatomy)  # valid files are reused, never rewritten
+    again = build_plant(anatomy, params)  # valid files are reused, never rewritten
+    assert again.model_dir == first.model_dir
     assert [f.stat().st_mtime_ns for f in files] == stamps and not warnings_seen.records
     text = files[0].read_text()
     files[0].write_text(text[:len(text) // 3])  # a half-written mesh: "at least one tetrahedron" in Drake
-    damaged = build_plant(anatomy)
+    damaged = build_plant(anatomy, params)
     assert files[0].read_text() == text
     assert any("damaged" in r.getMessage() for r in warnings_seen.records)
     p = -1e-4 * plant.articular.normal + 3e-4 * plant.articular.anterior
     forces = []
-    for cp in (plant, again, damaged):
+    for cp in (first, again, damaged):
         cp.set_pose(np.eye(3), p)
         forces.append(cp.contact()[0])
     assert np.array_equal(forces[0], forces[1]) and np.array_equal(forces[0], forces[2])
@@ -407,18 +411,19 @@ def test_socket_glenoid_turns_with_the_articular_model(anatomy, plant):
 def _concurrent_equilibria(cache: Path) -> None:
     """Two ``shoulder-drake equilibrium`` runs at once on one cache: both must succeed."""
     env = {**os.environ, "SHOULDER_DRAKE_CACHE": str(cache)}
+    # --no-labrum: a what-if, so the runs write (and race for) its model package in the cache.
     procs = [subprocess.Popen([sys.executable, "-m", "shoulder_drake.cli", "equilibrium", "--elevation-deg", elev,
-                               "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                               "--no-labrum", "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for elev in ("30", "40")]
     for p in procs:
         _, err = p.communicate(timeout=900)
         assert p.returncode == 0, err.decode()[-2000:]
 
 
-def test_concurrent_runs_share_the_mesh_cache(tmp_path, contact_plant):
-    """Two runs writing the articular meshes at once, five rounds, each on a cache whose articular
-    meshes are missing (the costly rest -- fields, rest routes, compiled kernel -- is seeded from this
-    session's cache, which the session's plant and paths filled)."""
+def test_concurrent_runs_share_the_model_cache(tmp_path, contact_plant):
+    """Two runs writing a what-if's model package at once, five rounds, each on a cache without it
+    (the costly rest -- fields, rest routes, compiled kernel -- is seeded from this session's cache,
+    which the session's plant and paths filled)."""
     from shoulder_drake import _cache
 
     src = _cache.cache_root()
@@ -428,7 +433,10 @@ def test_concurrent_runs_share_the_mesh_cache(tmp_path, contact_plant):
             if (src / sub).is_dir():
                 shutil.copytree(src / sub, root / sub)
         _concurrent_equilibria(root)
-        assert len(list((root / "articular").glob("*.vtk"))) == 2
+        (folder,) = (root / "models").iterdir()
+        assert sorted(f.name for f in (folder / "meshes").glob("*.vtk")) == ["glenoid_cartilage.vtk"]
+        for f in (p for p in folder.rglob("*") if p.is_file() and p.suffix != ".sha256"):
+            assert (f.parent / (f.name + ".sha256")).read_text().strip() == _cache._file_digest(f)
 
 
 @pytest.mark.slow

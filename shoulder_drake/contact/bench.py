@@ -15,7 +15,8 @@ from .stability import stability_ratios
 def bench_contact() -> dict:
     """Time the contact stage on the default anatomy.
 
-    * ``build_s``: plant build (articular meshes, cached VTK files, parsing, finalize).
+    * ``build_s``: plant build: articular meshes, the model package (here the
+      shipped ``sdf/``), parsing, finalize.
     * ``equilibrium_cold_s``: one equilibrium from the reference seat, 400 N
       compression with 80 N superior shear (a mid-elevation joint reaction).
     * ``equilibrium_warm_ms``: median of 10 equilibria with the load changed

@@ -1,36 +1,48 @@
-"""The joint-contact MultibodyPlant: ``sdf/shoulder.sdf`` plus generated articular geometry.
+"""The joint-contact MultibodyPlant, parsed from the SDFormat model of the joint.
 
-Scapula welded (frame J), humerus free (frame H).  Contact pairs: the
-humeral head as a rigid hydroelastic sphere (the fitted head sphere) against
-the compliant glenoid cartilage and labrum tetrahedral meshes; the
+Scapula welded (frame J), humerus free (frame H).  Everything the contact
+needs is in the model file (:mod:`shoulder_drake.anatomy.sdf_model`): the
+humeral head as a rigid hydroelastic sphere (the fitted head sphere)
+against the compliant glenoid cartilage and labrum tetrahedral meshes,
+their moduli, resolution hints, friction (none) and dissipation; the
 prototype found rigid-head/compliant-glenoid within 0.5 % of
-compliant/compliant and twice as fast.  Frictionless, margin 0, gravity
-off (static work).  A continuous plant (time step 0): contact forces are
-read from the contact-results port at a configuration.
+compliant/compliant and twice as fast.  This module registers no geometry:
+it parses the model and sets what belongs to the plant, not the model --
+hydroelastic contact only, polygonal contact surfaces, gravity off (static
+work), margin 0 -- and a continuous plant (time step 0) unless asked:
+contact forces are read from the contact-results port at a configuration.
 
-The meshes reach Drake as VTK files in the cache (``articular/``), named by
-a content key of the mesh itself and written once through
-:func:`shoulder_drake._cache.ensure_file`: concurrent runs share them and
-never see one half written.  A plant pickles by its recipe (anatomy,
-articular parameters, build options) and is rebuilt on unpickling, which is
-how it reaches spawned worker processes; the pose in its context is not
-kept.
+The model parsed is the repository's ``sdf/`` when it is the model asked
+for (the default anatomy with intact parameters and default options);
+any other (a what-if, another anatomy, other build options) is a complete
+model package written once into the cache (``models/<key>/``, the key a
+content hash of the package) through :func:`shoulder_drake._cache.ensure_file`:
+concurrent runs share it and never see a file half written.  A plant
+pickles by its recipe (anatomy, articular parameters, build options) and
+is rebuilt on unpickling, which is how it reaches spawned worker processes;
+the pose in its context is not kept.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import _cache
 from .._checks import finite_scalar, positive
+from .._log import get_logger
 from .._repr import summary_repr
+from ..anatomy.articular import ArticularModel, ArticularParameters, build_articular
 from ..anatomy.model import Anatomy
-from ..errors import InputError
-from ..resources import find_resource, sdf_dir
-from ..anatomy.articular import ArticularModel, ArticularParameters, TetMesh, build_articular
+from ..anatomy.sdf_model import (
+    CARTILAGE, DISSIPATION_S_PER_M, HEAD, HEAD_RESOLUTION_M, LABRUM, MODEL_FILE, PACKAGE_NAME, ModelPackage,
+    model_package,
+)
+from ..errors import InputError, ModelError
+from ..resources import sdf_dir
 
 if TYPE_CHECKING:
     from pydrake.geometry import SceneGraphInspector
@@ -40,8 +52,7 @@ if TYPE_CHECKING:
 
     from ..anatomy.glenoid import Glenoid
 
-#: Bump when the VTK writer's output changes, so older mesh files are not reused.
-MESH_FILE_VERSION = 1
+log = get_logger(__name__)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -50,7 +61,8 @@ class PressureSurface:
 
     name : the glenoid part's geometry name (``...::glenoid_cartilage`` or ``...::labrum``)
     vertices_J_m : (n, 3) m, in J
-    triangles : (t, 3) int, vertex indices
+    triangles : (t, 3) int, vertex indices, wound so that the pressure times each triangle's area
+        vector sums to the force on the humerus
     pressure_Pa : (n,) Pa, the hydroelastic pressure at the vertices
     """
 
@@ -69,6 +81,7 @@ class ContactPlant:
     anatomy, articular : what the plant was built from
     diagram, plant, context, plant_context : the Drake system and its (root, plant) contexts
     humerus : the free body; inspector : the scene graph's model inspector (geometry names, frames)
+    model_dir : the model package the plant was parsed from (``model_dir / "shoulder.sdf"``)
     head_resolution_m, time_step, dissipation_s_per_m, polygons : the build options
         (see :func:`build_plant`), kept so the plant can be rebuilt (pickling)
     """
@@ -81,6 +94,7 @@ class ContactPlant:
     plant_context: Context
     humerus: RigidBody
     inspector: SceneGraphInspector
+    model_dir: Path
     head_resolution_m: float
     time_step: float
     dissipation_s_per_m: float
@@ -153,7 +167,10 @@ class ContactPlant:
                 tris = np.array(tris, int).reshape(-1, 3)
             V = np.array([np.asarray(mesh.vertex(v)) for v in range(mesh.num_vertices())]).reshape(-1, 3)
             pr = np.array([field.EvaluateAtVertex(v) for v in range(mesh.num_vertices())])
-            name = self.inspector.GetName(cs.id_N() if self.force_sign(info) > 0 else cs.id_M())
+            on_humerus = self.force_sign(info) > 0
+            name = self.inspector.GetName(cs.id_N() if on_humerus else cs.id_M())
+            if not on_humerus:  # Drake winds the surface for the force on M's body: turn it to the humerus's
+                tris = tris[:, [0, 2, 1]]
             out.append(PressureSurface(name=name, vertices_J_m=V, triangles=tris, pressure_Pa=pr))
         return out
 
@@ -170,17 +187,37 @@ def _rebuild(anatomy: Anatomy, params: ArticularParameters, head_resolution_m: f
                        dissipation_s_per_m=dissipation_s_per_m, polygons=polygons)
 
 
-def mesh_file(mesh: TetMesh) -> str:
-    """Path of a mesh's VTK file in the cache, written once (content-addressed by the mesh's data)."""
-    key = _cache.content_key("tet-mesh", MESH_FILE_VERSION, mesh.name, np.asarray(mesh.vertices, float),
-                             np.asarray(mesh.tets, np.int64))
-    return str(_cache.ensure_file(f"articular/{mesh.name or 'mesh'}_{key}.vtk", mesh.write_vtk))
+def model_folder(model: ModelPackage) -> Path:
+    """The folder of a model package, for Drake to parse.
+
+    The repository's ``sdf/`` when it holds this model; otherwise a cache
+    folder ``models/<key>/`` written once, file by file, through
+    :func:`shoulder_drake._cache.ensure_file` (a valid file is never
+    rewritten; a damaged one is rebuilt).
+    """
+    shipped = sdf_dir()
+    if model.is_in(shipped):
+        return shipped
+    rel = f"models/{model.key}"
+    paths = [_cache.ensure_file(f"{rel}/{name}", lambda tmp, name=name: model.write_file(name, tmp))
+             for name in model.files]
+    folder = paths[0].parent
+    if all(p == folder / name for p, name in zip(paths, model.files)):
+        return folder
+    # Files split between the cache and the private fallback of an unwritable cache: the model's
+    # relative mesh paths need them in one folder, so this run gets a whole copy of its own.
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix=f"shoulder_drake_model_{model.key}_"))
+    model.write(tmp)
+    log.warning("model package %s is only partly in the cache; using a private copy in %s", model.key, tmp)
+    return tmp
 
 
 def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
-                head_resolution_m: float = 2.5e-3, time_step: float = 0.0,
-                dissipation_s_per_m: float = 0.0, polygons: bool = True) -> ContactPlant:
-    """Build the contact plant for an anatomy and articular parameters (meshes cached on disk).
+                head_resolution_m: float = HEAD_RESOLUTION_M, time_step: float = 0.0,
+                dissipation_s_per_m: float = DISSIPATION_S_PER_M, polygons: bool = True) -> ContactPlant:
+    """Build the contact plant for an anatomy and articular parameters, parsed from its SDFormat model.
 
     Parameters
     ----------
@@ -196,14 +233,20 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     Returns
     -------
     ContactPlant
+        Parsed from ``sdf/`` for the default anatomy, intact parameters and
+        default ``head_resolution_m`` / ``dissipation_s_per_m``; from a cached
+        model package (:func:`model_folder`) otherwise.
+
+    Raises
+    ------
+    InputError
+        A build option that is not a finite number in its range.
+    ModelError
+        The parsed model lacks a contact geometry the articular model has.
     """
-    from pydrake.geometry import (
-        AddCompliantHydroelasticProperties, AddContactMaterial, AddRigidHydroelasticProperties,
-        HydroelasticContactRepresentation, Mesh, ProximityProperties, Sphere,
-    )
-    from pydrake.math import RigidTransform
+    from pydrake.geometry import HydroelasticContactRepresentation, Role
     from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel, CoulombFriction
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel
     from pydrake.systems.framework import DiagramBuilder
 
     from .._log import follow_drake
@@ -217,26 +260,21 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
         raise InputError(f"time_step and dissipation_s_per_m must be >= 0, given {time_step!r} and "
                          f"{dissipation_s_per_m!r}.")
     art = build_articular(anatomy.glenoid, anatomy.head_radius_m, params)
+    model = model_package(anatomy, art.params, articular=art, head_resolution_m=head_resolution_m,
+                          dissipation_s_per_m=dissipation_s_per_m)
+    folder = model_folder(model)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     parser = Parser(plant)
-    parser.package_map().Add("shoulder_drake", str(sdf_dir()))
-    parser.AddModels(str(find_resource("shoulder.sdf")))
-    scapula = plant.GetBodyByName("scapula")
+    parser.package_map().Add(PACKAGE_NAME, str(folder))
+    parser.AddModels(str(folder / MODEL_FILE))
     humerus = plant.GetBodyByName("humerus")
-    frictionless = CoulombFriction(0.0, 0.0)
-    props = ProximityProperties()
-    AddRigidHydroelasticProperties(head_resolution_m, props)
-    AddContactMaterial(dissipation_s_per_m, None, frictionless, props)
-    plant.RegisterCollisionGeometry(humerus, RigidTransform(), Sphere(art.head_radius_m), "head", props)
-    for mesh, E, name in ((art.cartilage, art.cartilage_modulus_Pa, "glenoid_cartilage"),
-                          (art.labrum, art.labrum_modulus_Pa, "labrum")):
-        if mesh is None:
-            continue
-        cp = ProximityProperties()
-        AddCompliantHydroelasticProperties(art.params.spacing_m, E, cp)
-        AddContactMaterial(dissipation_s_per_m, None, frictionless, cp)
-        plant.RegisterCollisionGeometry(scapula, RigidTransform(), Mesh(mesh_file(mesh)), name, cp)
+    inspector = scene_graph.model_inspector()
+    found = {inspector.GetName(g).split("::")[-1] for g in inspector.GetAllGeometryIds(Role.kProximity)}
+    expected = {HEAD, CARTILAGE} | ({LABRUM} if art.labrum is not None else set())
+    if found != expected:
+        raise ModelError(f"the model {folder / MODEL_FILE} has contact geometries {sorted(found)}; "
+                         f"expected {sorted(expected)}.")
     plant.set_contact_model(ContactModel.kHydroelastic)
     # Polygons, not the centroid-split triangles: the same resultant force and
     # area (tested), about 35 % cheaper per evaluation on this surface.
@@ -248,8 +286,8 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     context = diagram.CreateDefaultContext()
     return ContactPlant(anatomy=anatomy, articular=art, diagram=diagram, plant=plant, context=context,
                         plant_context=plant.GetMyContextFromRoot(context), humerus=humerus,
-                        inspector=scene_graph.model_inspector(), head_resolution_m=head_resolution_m,
+                        inspector=inspector, model_dir=folder, head_resolution_m=head_resolution_m,
                         time_step=time_step, dissipation_s_per_m=dissipation_s_per_m, polygons=bool(polygons))
 
 
-__all__ = ["ContactPlant", "PressureSurface", "build_plant", "mesh_file", "MESH_FILE_VERSION"]
+__all__ = ["ContactPlant", "PressureSurface", "build_plant", "model_folder"]

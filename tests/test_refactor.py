@@ -47,3 +47,19 @@ def test_the_comparison_can_fail():
     # Timings are not compared.
     moved = [dict(r, time_forces_s="9") for r in ref]
     assert chk.compare(moved, ref) == []
+
+
+def test_no_package_module_is_over_450_lines():
+    """Issue 10: modules split by concern; keep them that way."""
+    long = {str(p.relative_to(ROOT)): n for p in (ROOT / "shoulder_drake").rglob("*.py")
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > 450}
+    assert not long, long
+
+
+def test_stage_modules_import_as_modules():
+    import importlib
+    import types
+
+    for name in ("shoulder_drake.forces.asfe", "shoulder_drake.studies.elevation"):
+        parent, _, child = name.rpartition(".")
+        assert isinstance(getattr(importlib.import_module(parent), child), types.ModuleType), name

@@ -86,7 +86,6 @@ class HeadCap:
     axis : (3,) unit articular axis, from the centre through the middle of the cap
     half_angle_rad, taper_rad : rad; taper_depth_m : m
     """
-
     radius_m: float
     axis: np.ndarray
     half_angle_rad: float = HEAD_CAP_HALF_ANGLE_RAD
@@ -447,5 +446,4 @@ def socket_solid(glenoid: Glenoid, head_radius: float, params: ArticularParamete
 
 
 __all__ = ["ArticularParameters", "ArticularModel", "TetMesh", "HeadCap", "build_articular", "foundation_modulus",
-           "socket_solid", "MAX_TURN_RAD", "HEAD_CAP_HALF_ANGLE_RAD", "HEAD_CAP_TAPER_RAD",
-           "HEAD_CAP_TAPER_DEPTH_M"]
+           "socket_solid", "MAX_TURN_RAD", "HEAD_CAP_HALF_ANGLE_RAD", "HEAD_CAP_TAPER_RAD", "HEAD_CAP_TAPER_DEPTH_M"]

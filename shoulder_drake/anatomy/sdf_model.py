@@ -74,8 +74,7 @@ HEAD, CARTILAGE, LABRUM = "head", "glenoid_cartilage", "labrum"
 GLENOID_FRAME = "glenoid"
 
 _MESHES_README = "meshes/README.md"
-_LICENCE = "meshes/LICENSE-Apache-2.0.txt"
-_BONES = ("scapula", "humerus")
+_LICENCE, _BONES = "meshes/LICENSE-Apache-2.0.txt", ("scapula", "humerus")
 
 
 def _pose(R: np.ndarray, p: np.ndarray) -> str:
@@ -90,7 +89,7 @@ def _sha256(data: bytes) -> str:
 
 @lru_cache(maxsize=None)
 def _packaged_bone_sha256(bone: str, folder: Path) -> str:
-    return _sha256((folder / "meshes" / f"{bone}.stl").read_bytes())
+    return hashlib.sha256((folder / "meshes" / f"{bone}.stl").read_bytes()).hexdigest()
 
 
 def _is_packaged(anatomy: Anatomy, bone: str) -> bool:
@@ -328,7 +327,6 @@ class ModelPackage:
     key : content key of the package (the model file pins every mesh by a SHA-256)
     texts : {relative path: bytes} of every file but the OBJ meshes (converted when written)
     """
-
     anatomy: Anatomy
     articular: ArticularModel
     head_resolution_m: float
@@ -336,7 +334,6 @@ class ModelPackage:
     sdf: str
     key: str
     texts: dict[str, bytes] = field(repr=False)
-
     __repr__ = summary_repr
 
     @property
@@ -448,6 +445,6 @@ def write_model(folder: str | Path | None = None) -> list[Path]:
     return model_package(load_anatomy()).write(Path(folder) if folder is not None else sdf_dir())
 
 
-__all__ = ["ModelPackage", "model_package", "sdf_text", "package_xml", "write_model", "PACKAGE_NAME",
-           "MODEL_FILE", "HEAD_RESOLUTION_M", "DISSIPATION_S_PER_M", "HEAD", "CARTILAGE", "LABRUM", "GLENOID_FRAME",
+__all__ = ["ModelPackage", "model_package", "sdf_text", "package_xml", "write_model", "PACKAGE_NAME", "MODEL_FILE",
+           "HEAD_RESOLUTION_M", "DISSIPATION_S_PER_M", "HEAD", "CARTILAGE", "LABRUM", "GLENOID_FRAME",
            "HUMERUS_MASS_KG", "HUMERUS_COM_M", "HUMERUS_INERTIA_KGM2"]

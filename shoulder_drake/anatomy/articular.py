@@ -59,8 +59,8 @@ from ..errors import InputError
 
 #: Largest glenoid version or inclination change, rad (45 deg; clinical deformities reach about 30).
 MAX_TURN_RAD = float(np.radians(45.0))
-#: The humeral head cap is the fitted sphere up to this angle from its articular axis, rad (the
-#: cartilage covers an arc of about 160 deg of the head; a documented parameter of this model).
+#: The humeral head cap is the fitted sphere up to this angle from its articular axis, rad; with the
+#: taper below, it stands proud of the default humerus to ~110 deg (a documented model parameter).
 HEAD_CAP_HALF_ANGLE_RAD = float(np.radians(70.0))
 #: Beyond it the cap's radius tapers smoothly (smoothstep) over this angle ...
 HEAD_CAP_TAPER_RAD = float(np.radians(60.0))

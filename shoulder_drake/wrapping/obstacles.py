@@ -9,11 +9,10 @@ biceps long head did) or miss the round head (the posterior deltoid did).
 So the wrapping bodies carry the same articular geometry as the contact
 model:
 
-* humerus: the mesh united with the **head cap**, the fitted head sphere
-  (radius R_h about J's origin) clipped to the articular cap: the ball
-  ``|x| <= R_h`` cut by the plane ``x . a >= R_h cos(theta)`` with ``a`` the
-  articular axis and ``theta`` the cap's half-angle, both measured on the
-  points the head sphere was fitted to;
+* humerus: the mesh united with the **head cap**
+  (:class:`shoulder_drake.anatomy.articular.HeadCap`, ``Anatomy.head_cap``):
+  the fitted head sphere (radius R_h about H's origin) on its articular side,
+  tapering smoothly below the bone beyond it;
 * scapula: the mesh (without acromion and coracoid) united with the
   **socket**, the contact model's glenoid cartilage and labrum
   (:func:`shoulder_drake.anatomy.articular.build_articular`, the same
@@ -24,9 +23,10 @@ model:
   model's labrum lip rising from it; its back lies ``SOCKET_BACK_MARGIN_M``
   beyond the measured bony glenoid, inside the bone.
 
-Both are exact signed distances of closed solids (the socket as a triangle
-mesh, by closest point and winding number), united with the bone's field
-by ``min`` before the fields are sampled and splined.
+The socket's is the exact signed distance of a closed triangle mesh
+(closest point and winding number); the cap's is exact on the sphere and
+nearly so on its taper.  Both are united with the bone's field by ``min``
+before the fields are sampled and splined.
 """
 
 from __future__ import annotations

@@ -212,7 +212,7 @@ def cmd_export_sdf(args: argparse.Namespace) -> int:
     return 0
 
 
-BENCHES = ("wrapping", "forces", "contact", "study")
+BENCHES = ("wrapping", "forces", "contact", "study", "sweep")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -230,6 +230,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .contact.bench import bench_contact
 
         rep = bench_contact()
+    elif args.stage == "sweep":
+        from ._cli_sweep import bench_report
+
+        rep = bench_report(args)
     else:
         from .studies.bench import bench_study
 
@@ -346,6 +350,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("bench", "measure a stage's speed targets", cmd_bench)
     p.add_argument("stage", choices=BENCHES)
     p.add_argument("--poses", type=int, default=DEFAULT_POSES, metavar="N", help="poses in the sweep (wrapping)")
+    from ._cli_sweep import add_bench_args, add_sweep_command
+
+    add_bench_args(p)
+    add_sweep_command(command)
     return ap
 
 

@@ -43,8 +43,21 @@ def _num(s: str) -> float | None:
         return None
 
 
+#: Force statuses renamed since the reference was written (issue 16: one vocabulary for every
+#: method, ``solved``; ASFE said ``converged``, the QPs ``optimal``).  Applied to the reference's
+#: ``force_status`` cells only (of both tables), so a status that changed for any other reason
+#: still differs.
+RENAMED_FORCE_STATUS = {"converged": "solved", "optimal": "solved"}
+
+
+def _renamed(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    return [dict(r, force_status=RENAMED_FORCE_STATUS.get(r["force_status"], r["force_status"]))
+            if "force_status" in r else r for r in rows]
+
+
 def compare(new: list[dict[str, str]], ref: list[dict[str, str]], rtol: float = 1e-9) -> list[str]:
     """Differences between two main-job tables (empty when they agree)."""
+    new, ref = _renamed(new), _renamed(ref)
     problems: list[str] = []
     if len(new) != len(ref):
         return [f"{len(new)} rows, reference has {len(ref)}"]

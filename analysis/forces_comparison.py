@@ -59,7 +59,7 @@ def main(argv=None) -> int:
                 if method == "asfe" and stab == "ratio":
                     print(f"{case:12} {thesis_N:8.0f} {plain.joint_reaction_N:7.0f} {s.joint_reaction_N:7.0f}  "
                           f"{plain.dominant:40} | {thesis_dom}"
-                          f"{'' if plain.status == 'converged' else '  [' + plain.status + ']'}"
+                          f"{'' if plain.status == 'solved' else '  [' + plain.status + ']'}"
                           f"{'' if s.rc_supplement == 0 else f'  (+ratio: RC {100 * s.rc_supplement:.0f} %)'}")
     with open(args.out / "forces_worked_cases.csv", "w", newline="") as fh:
         w = csv.writer(fh)

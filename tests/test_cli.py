@@ -63,7 +63,7 @@ def test_forces_json_and_infeasible_exit_code(capsys):
     for key in ("method", "status", "forces_N", "joint_reaction_N", "joint_reaction_magnitude_N", "stability_ratio",
                 "stable", "rotator_cuff_supplement_fraction", "residual_moment_Nm", "wall_time_s"):
         assert key in d
-    assert d["status"] == "optimal" and len(d["forces_N"]) == 27
+    assert d["status"] == "solved" and len(d["forces_N"]) == 27
     assert main(["forces", "--method", "asfe", "--torque-Nm", "0,0,400", "--frame", "joint", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["status"] == "infeasible"
 

@@ -228,7 +228,7 @@ def test_contact_limits_drive_the_forces_criterion(anatomy, plant):
     assert len(crit.limits) == 8 and crit.name.startswith("ratio")
     paths = sd.wrap(anatomy, sd.Pose.from_degrees(0, 40, 0))
     s = solve_qp(ForceProblem.from_paths(anatomy, paths, arm_weight(paths.pose)), "sum-stress2", crit)
-    assert s.status == "optimal" and s.stable and s.stability_ratio <= s.stability_limit + 1e-9
+    assert s.status == "solved" and s.stable and s.stability_ratio <= s.stability_limit + 1e-9
 
 
 def test_free_rotation_equilibrium(anatomy, plant):

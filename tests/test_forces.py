@@ -34,7 +34,7 @@ R2, A2, MOM = np.array([0.02, 0.03]), np.array([2e-4, 5e-4]), 6.0
 
 def test_closed_form_sum_force2():
     s = solve_qp(planar(R2, A2, MOM), "sum-force2")
-    assert s.status == "optimal"
+    assert s.status == "solved"
     assert np.allclose(s.forces_N, MOM * R2 / (R2 @ R2), rtol=1e-6)
 
 
@@ -54,7 +54,7 @@ def test_closed_form_sum_activation2_uses_fmax():
 def test_closed_form_min_max_stress():
     s = solve_qp(planar(R2, A2, MOM), "min-max-stress")
     expected = A2 * MOM / (R2 @ A2)  # equal stress
-    assert s.status == "optimal"
+    assert s.status == "solved"
     assert np.allclose(s.forces_N, expected, rtol=1e-5)
 
 
@@ -83,7 +83,7 @@ def test_beyond_capacity_is_infeasible(method):
 
 def test_asfe_planar_shares_by_pcsa():
     s = solve_asfe(planar(R2, A2, MOM))
-    assert s.status == "converged"
+    assert s.status == "solved"
     assert s.relative_residual() <= 1e-3
     # One component, both muscles oppose it: Equ. 14 distributes in proportion to PCSA.
     assert s.forces_N[1] / s.forces_N[0] == pytest.approx(A2[1] / A2[0], rel=1e-6)
@@ -114,7 +114,7 @@ def test_balanced_solutions_for_random_loads(anatomy, sweep, k, mag, d):
             assert s.status in ("infeasible", "not_converged")
     # Every QP criterion finds loads this small balanced.
     for method in QP_METHODS:
-        assert solve_forces(prob, method).status == "optimal", method
+        assert solve_forces(prob, method).status == "solved", method
 
 
 def test_shoulder_infeasible_for_every_method(anatomy, sweep):
@@ -193,7 +193,7 @@ def test_stability_constraints_hold(anatomy, sweep):
     for crit in (RatioCriterion(), GeometricCriterion()):
         for method in QP_METHODS:
             s = solve_qp(prob, method, crit)
-            assert s.status == "optimal" and s.stable, (crit.name, method)
+            assert s.status == "solved" and s.stable, (crit.name, method)
     free = solve_qp(prob, "sum-stress2")
     assert not free.stable  # this load needs the constraint: it changes the answer
     assert solve_qp(prob, "sum-stress2", RatioCriterion()).stability_ratio < free.stability_ratio
@@ -210,7 +210,7 @@ def test_geometric_criterion_on_the_rim(anatomy):
 def test_asfe_records_its_choices(anatomy, sweep):
     prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose))
     s = solve_asfe(prob, RatioCriterion())
-    assert s.status == "converged" and s.relative_residual() <= 1e-3
+    assert s.status == "solved" and s.relative_residual() <= 1e-3
     assert 0.2 <= s.detail("threshold") <= 1.4
     assert s.detail("loops") > 0 and "tolerance" in s.detail("stop_reason")
     # The supplement is a level on the ASFE ladder: a whole number of steps, within the cap.
@@ -247,7 +247,7 @@ def test_load_dependent_ratio_criterion(anatomy, sweep):
     assert crit.at(50.0).limits == pytest.approx(lo) and crit.at(900.0).limits == pytest.approx(hi)
     prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose))
     s = solve_qp(prob, "sum-stress2", crit)
-    assert s.status == "optimal" and s.stable
+    assert s.status == "solved" and s.stable
     assert s.stability_limit == pytest.approx(crit.at(s.compression_N).limit(s.stability_direction_rad))
     with pytest.raises(sd.InputError, match="compressions"):
         LoadDependentRatioCriterion((500.0, 100.0), (lo, hi))
@@ -264,7 +264,7 @@ def test_hanging_arm_is_stabilised_by_the_cuff(anatomy, sweep, method):
     prob = ForceProblem.from_paths(anatomy, sweep[0], load)
     assert np.linalg.norm(prob.external_moment_Nm) < 1e-9
     sol = solve_forces(prob, method, RatioCriterion())
-    assert sol.status in ("optimal", "converged"), dict(sol.details)
+    assert sol.status == "solved", dict(sol.details)
     assert sol.stable and sol.compression_N > 0
     assert np.linalg.norm(sol.residual_moment_Nm) <= 1e-3 * np.linalg.norm(sol.forces_N @ np.abs(prob.moment_arms_m)) + 1e-6
     if method == "asfe":

@@ -44,6 +44,11 @@ def test_the_comparison_can_fail():
     moved[7]["joint_reaction_N"] = str(float(moved[7]["joint_reaction_N"]) * (1 + 1e-6))
     problems = chk.compare(moved, ref)
     assert len(problems) == 1 and "joint_reaction_N" in problems[0]
+    # The renamed force statuses are mapped (issue 16), any other status change is caught.
+    renamed = [dict(r, force_status="solved") for r in ref]
+    assert chk.compare(renamed, ref) == []
+    wrong = [dict(r, force_status="not_converged") if i == 3 else r for i, r in enumerate(renamed)]
+    assert len(chk.compare(wrong, ref)) == 1
     # Timings are not compared.
     moved = [dict(r, time_forces_s="9") for r in ref]
     assert chk.compare(moved, ref) == []

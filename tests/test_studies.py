@@ -25,7 +25,7 @@ def study(anatomy):
 def test_rows_balance_and_seat(anatomy, study):
     assert len(study.rows) == 6 and [r.method for r in study.rows[:3]] == ["asfe"] * 3
     for r, sol, eq in zip(study.rows, study.solutions, study.equilibria):
-        assert r.force_status in ("converged", "optimal")
+        assert r.force_status == "solved"
         # Enforced: the reaction within the contact model's limit times the margin.
         assert r.stable and r.stability_ratio <= r.stability_limit * (1 + 1e-6)
         # The seat found by the contact stage balances the reaction the forces stage produced.

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import finite_array, id_list, readonly
+from .._checks import finite_array, readonly
 from .._log import get_logger
 from .._repr import summary_repr
 from ..errors import InputError, ModelError, RegistrationError
@@ -80,9 +80,14 @@ class Anatomy:
     def select(self, muscle_ids) -> tuple[MuscleSegment, ...]:
         """Segments for an iterable of ids (or a comma-separated string), in the given order.
 
+        A muscle name (``"supraspinatus"``) or group (``"rotator_cuff"``) from the
+        table stands for all its segments.
+
         Blanks are ignored and a repeated id is returned once.
         """
-        ids = id_list("muscle_ids", muscle_ids)
+        from .._muscle_names import expand_muscle_names  # muscle and group names too (issue 16)
+
+        ids = expand_muscle_names("muscle_ids", muscle_ids, self.muscles)
         if not ids:
             raise InputError("muscle_ids must name at least one segment, given an empty selection.")
         return tuple(self.muscle(i) for i in ids)

@@ -63,7 +63,7 @@ def bench_forces() -> dict:
         "comparison_wall_s": wall,
         "comparison_with_stability_wall_s": wall_both,
         "comparison_solves": len(statuses),
-        "comparison_balanced_fraction": float(np.mean([s in ("optimal", "converged") for s in statuses])),
+        "comparison_balanced_fraction": float(np.mean([s == "solved" for s in statuses])),
     }
 
 

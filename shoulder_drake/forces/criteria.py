@@ -16,8 +16,9 @@ sum F_i m_i + M_ext = 0.  Objectives (all scaled so the Hessian is O(1)):
 Optional stability constraints keep the joint reaction in a polyhedral
 cone: with compression C(F) = -n . R(F) and shear S(F) = (s . R, a . R),
 every edge (k, h) of the criterion's polygon gives k . S <= h C, linear in
-F; plus C >= 0.  Solver status is reported as it is: ``optimal``,
-``infeasible`` (OSQP's primal-infeasibility certificate) or
+F; plus C >= 0.  The status says what OSQP found: ``solved`` (its
+``optimal``, kept as ``details["method_status"]``; OSQP's own word is
+``details["solver_status"]``), ``infeasible`` (OSQP's primal-infeasibility certificate) or
 ``not_converged`` (iteration limit, inaccurate solution, or a polished
 solution whose moment residual exceeds 0.1 % of the external moment).
 """
@@ -79,7 +80,7 @@ def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=N
     t0 = time.perf_counter()
     sol = _solve_qp(problem, method, None)
     for _ in range(5):
-        if sol.status not in ("optimal",) or (problem.glenoid is not None and
+        if sol.status != "solved" or (problem.glenoid is not None and
                                                stability.evaluate(problem.glenoid, sol.joint_reaction_J_N).stable):
             break
         # Limits at a compression 0.5 % above the last one: they fall with

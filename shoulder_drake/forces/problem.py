@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Iterable, Mapping
 
 import numpy as np
 
-from .._checks import finite_array, id_list, readonly
+from .._checks import finite_array, readonly
 from .._repr import summary_repr
 from ..anatomy.frames import Pose
 from ..anatomy.glenoid import Glenoid
@@ -136,13 +136,16 @@ class ForceProblem:
         anatomy : Anatomy
         paths : MusclePaths at the pose of interest
         load : Load
-        disable : ids of segments that cannot act (e.g. a supraspinatus tear), or a comma-separated string
+        disable : segments that cannot act (e.g. a supraspinatus tear): ids, muscle names (``"supraspinatus"``)
+            or groups, as a list or a comma-separated string
         pcsa_scale : id -> factor on PCSA (and so on Fmax), e.g. {"SSP1": 0.5}
         glenoid : the socket to judge stability against; default ``anatomy.glenoid``.  A
             version or inclination what-if passes the contact stage's turned socket
             (:attr:`shoulder_drake.contact.plant.ContactPlant.socket_glenoid`).
         """
-        off = set(id_list("disable", disable))
+        from .._muscle_names import expand_muscle_names  # "supraspinatus" = SSP1, SSP2 (issue 16)
+
+        off = set(expand_muscle_names("disable", disable, anatomy.muscles))
         scale = dict(pcsa_scale or {})
         for mid in off | set(scale):
             if mid not in paths.ids:

@@ -12,8 +12,26 @@ from ..errors import InputError
 from .problem import ForceProblem
 from .stability import StabilityEval, glenoid_components
 
-#: Status strings.  ``optimal`` (QP) and ``converged`` (ASFE) mean the load is balanced.
-BALANCED = ("optimal", "converged")
+#: The status of a force solution, the same for every method (issue 16):
+#:
+#: ``solved``
+#:     the load is balanced (moments to 0.1 %);
+#: ``infeasible``
+#:     no forces within 0..Fmax (and the enforced stability cone) balance it
+#:     (an LP or OSQP certificate);
+#: ``not_converged``
+#:     the method failed on a load some forces could balance;
+#: ``given``
+#:     the forces were given by the user (``forces.given``), not solved.
+#:
+#: The method's own word (ASFE ``converged``, QP ``optimal``) is kept in
+#: ``details["method_status"]``, the solver's (OSQP's) in ``details["solver_status"]``.
+SOLVED, INFEASIBLE, NOT_CONVERGED, GIVEN = "solved", "infeasible", "not_converged", "given"
+STATUSES = (SOLVED, INFEASIBLE, NOT_CONVERGED, GIVEN)
+#: Statuses that mean the load is balanced.
+BALANCED = (SOLVED,)
+#: The methods' own words for "balanced", mapped onto ``solved`` by :func:`make_solution`.
+_METHOD_SOLVED = ("converged", "optimal")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -24,7 +42,9 @@ class ForceSolution:
     ----------
     method : str
     status : str
-        ``optimal`` / ``converged`` (balanced), ``infeasible``, ``not_converged``.
+        One of :data:`STATUSES`, whatever the method: ``solved`` (balanced),
+        ``infeasible``, ``not_converged``, ``given``.  The method's own word
+        is ``details["method_status"]``.
     ids : tuple of str
     forces_N : (K,) float, N
     joint_reaction_J_N : (3,) float, N, force of the humerus on the glenoid in J
@@ -42,7 +62,8 @@ class ForceSolution:
     residual_moment_Nm : (3,) float, remaining imbalance on the motion axes
     external_moment_Nm : (3,) float
     wall_time_s : float
-    details : dict-like extras of the method (threshold, loops, stop reason, solver info)
+    details : dict-like extras of the method (``method_status``; threshold, loops, stop reason; solver info
+        such as ``solver`` and ``solver_status``)
     """
 
     method: str
@@ -114,7 +135,15 @@ class ForceSolution:
 
 def make_solution(problem: ForceProblem, method: str, status: str, forces: np.ndarray, criterion,
                   wall_time_s: float, supplement: float = 0.0, **details) -> ForceSolution:
-    """Assemble a :class:`ForceSolution` (joint reaction, glenoid components, stability)."""
+    """Assemble a :class:`ForceSolution` (joint reaction, glenoid components, stability).
+
+    ``status`` may be the method's own word (``converged``, ``optimal``):
+    it becomes ``solved`` and is kept as ``details["method_status"]``.
+    """
+    details.setdefault("method_status", status)
+    status = SOLVED if status in _METHOD_SOLVED else status
+    if status not in STATUSES:
+        raise ValueError(f"status must be one of {STATUSES} (or {_METHOD_SOLVED}), given {status!r}.")
     # Solvers meet their bounds to ~1e-9: tiny negative forces are rounding, clipped here.
     # (Given forces are checked for sign before they get here: forces.given.)
     F = np.clip(np.asarray(forces, float), 0.0, None)
@@ -130,7 +159,7 @@ def make_solution(problem: ForceProblem, method: str, status: str, forces: np.nd
         direction = float(np.arctan2(a, s) % (2 * np.pi))
         limit = ev.limit
         # Forces that do not balance the load are no solution, so they cannot be "stable".
-        stable = bool(ev.stable) and status not in ("infeasible", "not_converged")
+        stable = bool(ev.stable) and status not in (INFEASIBLE, NOT_CONVERGED)
     else:
         c = s = a = ratio = direction = limit = float("nan")
         stable = None
@@ -144,4 +173,5 @@ def make_solution(problem: ForceProblem, method: str, status: str, forces: np.nd
         wall_time_s=float(wall_time_s), details=tuple(details.items()))
 
 
-__all__ = ["ForceSolution", "make_solution", "BALANCED"]
+__all__ = ["ForceSolution", "make_solution", "BALANCED", "STATUSES", "SOLVED", "INFEASIBLE", "NOT_CONVERGED",
+           "GIVEN"]

@@ -225,16 +225,16 @@ def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
             solutions.append(sol)
             equilibria.append(eq)
             rows.append(StudyRow(
-                method=m, elevation_deg=_deg(pose.elevation), force_status=sol.status,
+                method=m, elevation_rad=float(pose.elevation), force_status=sol.status,
                 forces_N=tuple(float(f) for f in sol.forces_N), joint_reaction_N=sol.joint_reaction_N,
-                joint_reaction_bw=sol.joint_reaction_N / s.body_weight_N, compression_N=sol.compression_N,
+                body_weight_N=s.body_weight_N, compression_N=sol.compression_N,
                 shear_N=float(np.hypot(sol.superior_shear_N, sol.anterior_shear_N)),
                 superior_shear_N=sol.superior_shear_N, anterior_shear_N=sol.anterior_shear_N,
                 stability_ratio=sol.stability_ratio, stability_limit=limit, stable=stable,
                 rc_supplement_fraction=sol.rotator_cuff_supplement_fraction, equilibrium_status=eq.status,
-                translation_superior_mm=eq.translation_mm[0], translation_anterior_mm=eq.translation_mm[1],
-                translation_lateral_mm=eq.translation_mm[2], contact_area_mm2=eq.contact_area_m2 * 1e6,
-                peak_pressure_MPa=eq.peak_pressure_Pa * 1e-6, time_forces_s=t_f,
+                translation_superior_m=1e-3 * eq.translation_mm[0], translation_anterior_m=1e-3 * eq.translation_mm[1],
+                translation_lateral_m=1e-3 * eq.translation_mm[2], contact_area_m2=eq.contact_area_m2,
+                peak_pressure_Pa=eq.peak_pressure_Pa, time_forces_s=t_f,
                 time_equilibrium_s=time.perf_counter() - t1))
         log.info("elevation: equilibria for %s at %d poses", m, len(s.poses))
     return rows, solutions, equilibria

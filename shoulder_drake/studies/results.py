@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import csv
+import math
 import os
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Mapping
@@ -24,21 +25,60 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, kw_only=True, repr=False)
 class StudyRow:
-    """One method at one pose.
+    """One method at one pose, in SI units (m, m^2, Pa, N, rad, s).
 
-    SI units except where the name says otherwise: ``_deg``, ``_mm``, ``_mm2``,
-    ``_MPa`` are report units; ``joint_reaction_bw`` is a fraction of body
-    weight (1.0 = 100 % BW).  Translations, contact area and pressure are
-    NaN where the head did not seat (``equilibrium_status`` other than
-    ``converged``).
+    Report units are properties, named by their unit: :attr:`elevation_deg`,
+    :attr:`translation_superior_mm` (and ``_anterior_mm``, ``_lateral_mm``),
+    :attr:`contact_area_mm2`, :attr:`peak_pressure_MPa`,
+    :attr:`joint_reaction_bw` (fraction of body weight) and
+    :attr:`joint_reaction_percent_bw`.  The CSV (:data:`ROW_COLUMNS`) is
+    written in those report units; ``to_dict`` (the JSON rows) in SI.
+
+    Attributes
+    ----------
+    method : str
+        Force method (one of ``shoulder_drake.METHODS``).
+    elevation_rad : float, rad
+        Humeral elevation of the pose (scapular plane, no axial rotation).
+    force_status : str
+        Status of the force solution (``solved``, ``infeasible``, ``not_converged``;
+        :data:`shoulder_drake.forces.results.STATUSES`).
+    forces_N : tuple of K float, N
+        Muscle forces in the study's segment order (``ElevationStudy.ids``).
+    joint_reaction_N : float, N
+        Magnitude of the joint reaction (force of the humerus on the glenoid).
+    body_weight_N : float, N
+        The subject's weight the ``_bw`` properties divide by.
+    compression_N : float, N
+        Reaction component into the socket (along the socket normal).
+    shear_N, superior_shear_N, anterior_shear_N : float, N
+        Shear magnitude and its superior / anterior components in the socket frame.
+    stability_ratio : float
+        |shear| / compression (dimensionless).
+    stability_limit : float
+        The contact model's limit in the shear direction, after the margin (dimensionless).
+    stable : bool
+        Balanced and within the limit.
+    rc_supplement_fraction : float
+        ASFE's rotator-cuff ground level as a fraction of Fmax (0 for the QPs).
+    equilibrium_status : str
+        ``converged`` (seated), ``no_contact``, ``dislocated`` or ``not_converged``.
+    translation_superior_m, translation_anterior_m, translation_lateral_m : float, m
+        Head translation at equilibrium in the socket frame (NaN where not seated).
+    contact_area_m2 : float, m^2
+        Hydroelastic contact area (NaN where not seated).
+    peak_pressure_Pa : float, Pa
+        Largest contact pressure (NaN where not seated).
+    time_forces_s, time_equilibrium_s : float, s
+        Wall time of the force solve and of the equilibrium.
     """
 
     method: str
-    elevation_deg: float
+    elevation_rad: float
     force_status: str
     forces_N: tuple[float, ...]
     joint_reaction_N: float
-    joint_reaction_bw: float
+    body_weight_N: float
     compression_N: float
     shear_N: float
     superior_shear_N: float
@@ -48,23 +88,65 @@ class StudyRow:
     stable: bool
     rc_supplement_fraction: float
     equilibrium_status: str
-    translation_superior_mm: float
-    translation_anterior_mm: float
-    translation_lateral_mm: float
-    contact_area_mm2: float
-    peak_pressure_MPa: float
+    translation_superior_m: float
+    translation_anterior_m: float
+    translation_lateral_m: float
+    contact_area_m2: float
+    peak_pressure_Pa: float
     time_forces_s: float
     time_equilibrium_s: float
 
     __repr__ = summary_repr
 
+    # -- report units -----------------------------------------------------
+    @property
+    def elevation_deg(self) -> float:
+        """Elevation in degrees, rounded to 1e-9 deg (so 30 deg prints as 30)."""
+        return round(math.degrees(self.elevation_rad), 9)
+
+    @property
+    def joint_reaction_bw(self) -> float:
+        """Joint reaction as a fraction of body weight (1.0 = 100 % BW)."""
+        return self.joint_reaction_N / self.body_weight_N
+
+    @property
+    def joint_reaction_percent_bw(self) -> float:
+        """Joint reaction in % body weight."""
+        return 100.0 * self.joint_reaction_bw
+
+    @property
+    def translation_superior_mm(self) -> float:
+        return 1e3 * self.translation_superior_m
+
+    @property
+    def translation_anterior_mm(self) -> float:
+        return 1e3 * self.translation_anterior_m
+
+    @property
+    def translation_lateral_mm(self) -> float:
+        return 1e3 * self.translation_lateral_m
+
+    @property
+    def contact_area_mm2(self) -> float:
+        return 1e6 * self.contact_area_m2
+
+    @property
+    def peak_pressure_MPa(self) -> float:
+        return 1e-6 * self.peak_pressure_Pa
+
     def to_dict(self) -> dict:
-        """JSON-ready row (non-finite numbers as None)."""
+        """JSON-ready row in SI (non-finite numbers as None)."""
         return _json.jsonable(asdict(self))
 
 
-#: CSV columns of a row, in order (the forces follow as ``force_<id>_N``, then version and anatomy id).
-ROW_COLUMNS = tuple(f.name for f in fields(StudyRow) if f.name != "forces_N")
+#: CSV columns of a row, in order, in report units named by their suffix (the
+#: forces follow as ``force_<id>_N``, then version and anatomy id).  Each is
+#: a field or a property of :class:`StudyRow`.
+ROW_COLUMNS = (
+    "method", "elevation_deg", "force_status", "joint_reaction_N", "joint_reaction_bw", "compression_N", "shear_N",
+    "superior_shear_N", "anterior_shear_N", "stability_ratio", "stability_limit", "stable", "rc_supplement_fraction",
+    "equilibrium_status", "translation_superior_mm", "translation_anterior_mm", "translation_lateral_mm",
+    "contact_area_mm2", "peak_pressure_MPa", "time_forces_s", "time_equilibrium_s")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -113,8 +195,9 @@ class ElevationStudy:
             "timings_s": dict(self.timings_s), "ids": self.ids, "fmax_N": self.fmax_N,
             "rows": [r.to_dict() for r in self.rows]})
 
-    def write_tables(self, folder: Path) -> list[Path]:
-        """``elevation.csv`` (plain table, header first) and ``elevation.json`` into an existing folder."""
+    def write_tables(self, folder: str | os.PathLike) -> list[Path]:
+        """``elevation.csv`` (plain table, header first, report units) and ``elevation.json`` (SI) into an
+        existing folder."""
         folder = Path(folder)
         csv_path = folder / "elevation.csv"
         version = str(self.parameters.get("shoulder_drake_version", ""))
@@ -123,8 +206,7 @@ class ElevationStudy:
             w = csv.writer(fh)
             w.writerow(list(ROW_COLUMNS) + [f"force_{i}_N" for i in self.ids] + ["shoulder_drake_version", "anatomy"])
             for r in self.rows:
-                d = asdict(r)
-                w.writerow([_fmt(d[k]) for k in ROW_COLUMNS] + [f"{v:.4f}" for v in r.forces_N] + [version, anatomy])
+                w.writerow([_fmt(getattr(r, k)) for k in ROW_COLUMNS] + [f"{v:.4f}" for v in r.forces_N] + [version, anatomy])
         json_path = folder / "elevation.json"
         json_path.write_text(_json.dumps(self.to_dict()), encoding="utf-8")
         return [csv_path, json_path]

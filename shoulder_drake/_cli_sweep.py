@@ -70,6 +70,8 @@ def add_sweep_command(command) -> argparse.ArgumentParser:
 def add_bench_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("bench sweep")
     g.add_argument("--spec", metavar="SPEC.toml", default=None, help="sweep spec to measure (default: 2,160 cases)")
+    g.add_argument("--scaling-spec", metavar="SPEC.toml", default=None,
+                   help="spec of the 1- vs 2-worker and resume runs (default: 224 cases; give the --spec for all)")
     g.add_argument("--scratch", metavar="DIR", default=None, help="folder for the benchmark's datasets (default: tmp)")
 
 
@@ -79,9 +81,10 @@ def bench_report(args: argparse.Namespace) -> dict:
     from .studies.sweep_store import require_scale
 
     require_scale("bench sweep")
-    if args.spec:
-        Sweep.from_toml(args.spec)  # checked before any work
-    return bench_sweep(spec=args.spec, out=args.scratch)
+    for path in (args.spec, args.scaling_spec):
+        if path:
+            Sweep.from_toml(path)  # checked before any work
+    return bench_sweep(spec=args.spec, out=args.scratch, scaling_spec=args.scaling_spec)
 
 
 __all__ = ["cmd_sweep", "add_sweep_command", "add_bench_args", "bench_report"]

@@ -24,7 +24,12 @@ Decisions:
   first unloads the arm weight's moment, then adds to it; ASFE's heuristic
   can fail where a larger load succeeds).  Bisection finds *a* boundary
   between the last feasible and the first infeasible magnitude it tried; the
-  magnitudes probed are deterministic, so the map is reproducible.  No
+  magnitudes probed are deterministic, so the map is reproducible.
+* A load whose reaction's compression lies beyond the contact model's
+  usable stability table (past the last ladder row at which every
+  direction still resists, see :func:`~.sweep_run.case_forces`) counts as
+  infeasible (``failure = "beyond_table"``): the limits there are unknown,
+  and clamping them would overstate the capacity.  No
   equilibrium is solved: the limits are the contact model's own (stability
   ratios), which is what "stable" means in the force stage.
 * The work runs on the sweep's engine: one task per (pose, articular
@@ -99,9 +104,10 @@ def _feasible(ctx, anatomy, paths, pose: Pose, w: WhatIf, method: str, u, magnit
 
     load = LoadCase(kind="hand", magnitude_N=magnitude, direction_T=u).load_at(pose)
     prob = ForceProblem.from_paths(anatomy, paths, load, disable=w.disable, glenoid=ctx.socket)
-    sol, _, _ = case_forces(ctx, prob, method, "ratio", margin)
-    ok = bool(sol.balanced) and bool(sol.stable)
-    return ok, ("feasible" if ok else (sol.status if not sol.balanced else "unstable"))
+    sol, _, _, _, beyond = case_forces(ctx, prob, method, "ratio", margin)
+    ok = bool(sol.balanced) and bool(sol.stable) and not beyond
+    return ok, ("feasible" if ok else (sol.status if not sol.balanced else
+                                       "beyond_table" if beyond else "unstable"))
 
 
 def capacity(ctx, anatomy, paths, pose: Pose, w: WhatIf, method: str, u, *, max_load_N: float, tol_N: float,

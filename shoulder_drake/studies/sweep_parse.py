@@ -94,7 +94,7 @@ def _pose(where: str, plane: float, elev: float, axial: float) -> frames.Pose:
                          f"supported: {exc}") from None
 
 
-def _poses(d: Any) -> tuple[frames.Pose, ...]:
+def _poses(d: Any, budget: int, others: int, limit: int) -> tuple[frames.Pose, ...]:
     d = _keys("poses", d, POSE_KEYS)
     pr, er, ar = (tuple(math.degrees(x) for x in r) for r in (frames.PLANE_RANGE, frames.ELEVATION_RANGE,
                                                               frames.AXIAL_RANGE))
@@ -118,8 +118,9 @@ def _poses(d: Any) -> tuple[frames.Pose, ...]:
     elevs = _axis("poses.elevation_deg", d["elevation_deg"], *er)
     axials = _axis("poses.axial_deg", d.get("axial_deg", [0.0]), *ar)
     n = len(planes) * len(elevs) * len(axials)
-    if n > MAX_CASES:
-        raise InputError(f"poses: the grid holds {n} poses; at most {MAX_CASES}.")
+    if n > budget:  # counted before a single pose is built
+        raise InputError(f"the sweep expands to {n * others} cases ({n} poses x {others} cases per pose), more "
+                         f"than max_cases = {limit}; raise max_cases or use fewer factors.")
     return tuple(_pose("poses", p, e, a) for p in planes for e in elevs for a in axials)
 
 
@@ -259,8 +260,11 @@ def parse_spec(cls, data: dict, *, max_cases: int | None = None):
         raise InputError(f"name must be a string, given {name!r}.")
     from .elevation import MASS_RANGE_KG
 
-    kw = dict(name=name, anatomies=_anatomies(d.get("anatomy", {})), poses=_poses(d["poses"]),
-              loads=_loads(d.get("loads", {})), methods=tuple(names), stabilities=tuple(stab), what_ifs=what_ifs,
+    anatomies, loads = _anatomies(d.get("anatomy", {})), _loads(d.get("loads", {}))
+    others = len(anatomies) * len(loads) * len(names) * len(stab) * len(what_ifs)
+    poses = _poses(d["poses"], max(0, limit // others), others, limit)
+    kw = dict(name=name, anatomies=anatomies, poses=poses, loads=loads, methods=tuple(names),
+              stabilities=tuple(stab), what_ifs=what_ifs,
               stability_margin=margin,
               body_mass_kg=_number("body_mass_kg", d.get("body_mass_kg", 75.0), *MASS_RANGE_KG, " kg"),
               max_cases=limit)

@@ -137,24 +137,39 @@ def case_forces(ctx: _Contact, problem, method: str, stability: str, margin: flo
     the solution's compression exceeds the table, the next row of the
     study's fixed ladder (:data:`~.elevation.EXTENSION_COMPRESSIONS_N`) is
     added and the case solved again (the study does the same over all its
-    poses at once).  With ``stability="none"`` the forces are unconstrained
-    and judged by the same limits.  Returns (ForceSolution, seconds of the
-    last solve, criterion).
+    poses at once).  A ladder row the contact model cannot give (a direction
+    whose ratio is 0 at that compression: the socket no longer resists
+    there) is not used: the limits stay clamped at the last usable row, and
+    the case says so (``beyond``).  With ``stability="none"`` the forces are
+    unconstrained and judged by the same limits.
+
+    Returns
+    -------
+    (ForceSolution, seconds of the last solve, criterion, top compression of the table used N,
+    beyond: the solution's compression exceeds that top)
     """
     from ..forces import solve_forces
     from .elevation import EXTENSION_COMPRESSIONS_N, STABILITY_COMPRESSIONS_N, _criterion
 
     comps = list(STABILITY_COMPRESSIONS_N)
+    rows = [ctx.row(c) for c in comps]
     while True:
-        crit = _criterion(comps, [ctx.row(c) for c in comps], margin)
+        crit = _criterion(comps, rows, margin)
         t0 = time.perf_counter()
         sol = solve_forces(problem, method, crit if stability == "ratio" else None)
         t_f = time.perf_counter() - t0
         c = sol.compression_N
+        beyond = bool(np.isfinite(c) and c > comps[-1])
         ladder = [x for x in EXTENSION_COMPRESSIONS_N if x > comps[-1]]
-        if not np.isfinite(c) or c <= comps[-1] or not ladder:
-            return sol, t_f, crit
-        comps.append(next((x for x in ladder if x >= c), ladder[-1]))
+        if not beyond or not ladder:
+            return sol, t_f, crit, comps[-1], beyond
+        nxt = next((x for x in ladder if x >= c), ladder[-1])
+        row = ctx.row(nxt)
+        lim = np.asarray(row.limits, float)
+        if not (np.all(np.isfinite(lim)) and np.all(lim > 0)):
+            return sol, t_f, crit, comps[-1], beyond
+        comps.append(nxt)
+        rows.append(row)
 
 
 @functools.lru_cache(maxsize=64)
@@ -234,14 +249,14 @@ def _case(task: GroupTask, c: CaseTask, anatomy, paths, ctx: _Contact) -> dict:
     try:
         problem = ForceProblem.from_paths(anatomy, paths, c.load.load_at(task.pose), disable=c.what_if.disable,
                                           glenoid=ctx.socket)
-        sol, t_f, crit = case_forces(ctx, problem, c.method, c.stability, task.stability_margin)
+        sol, t_f, crit, top, beyond = case_forces(ctx, problem, c.method, c.stability, task.stability_margin)
         row, eq = study_row(task.anatomy, ctx, task.pose, c.method, c.stability, task.stability_margin,
                             task.body_mass_kg, sol, t_f, crit)
     except ShoulderDrakeError as exc:
         cols.update(case_status="error", error=f"{type(exc).__name__}: {exc}")
     else:
         cols.update(row_columns(row, anatomy.muscle_ids))
-        cols.update(case_status="done", error="")
+        cols.update(stability_table_top_N=top, compression_beyond_table=beyond, case_status="done", error="")
     bad = [p.id for p in paths.paths if not p.converged]
     cols.update(wrapping_status="converged" if not bad else "not_converged", wrapping_not_converged=",".join(bad),
                 wrapping_warnings=" | ".join(paths.warnings), shoulder_drake_version=__version__,

@@ -220,7 +220,8 @@ class Sweep:
         for f, items in (("methods", self.methods), ("stabilities", self.stabilities),
                          ("what_ifs", [w.name for w in self.what_ifs]), ("anatomies", [a.name for a in self.anatomies]),
                          ("poses", self.poses), ("loads", self.loads)):
-            dup = sorted({str(x) for x in items if list(items).count(x) > 1})
+            seen: set = set()
+            dup = sorted({str(x) for x in items if x in seen or seen.add(x)})
             if dup:
                 raise InputError(f"{f} lists the same entry twice: {dup[:3]}.")
         if not 0.0 < float(self.stability_margin) <= 1.0:

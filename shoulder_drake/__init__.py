@@ -17,7 +17,7 @@ from .forces import (
     METHODS, ASFEParameters, ForceProblem, ForceSolution, Load, RatioCriterion, arm_weight, force_at, solve_forces,
     thorax_load, torque,
 )
-from .studies import ElevationStudy, StudyRow, elevation_study
+from .studies import ElevationStudy, StudyRow, Sweep, elevation_study, load_results, stability_map
 from .wrapping import MusclePath, MusclePaths, WrapOptions, moment_arm_identity, wrap, wrap_many
 
 __all__ = [
@@ -27,4 +27,5 @@ __all__ = [
     "MusclePath", "MusclePaths", "WrapOptions", "wrap", "wrap_many", "moment_arm_identity",
     "METHODS", "ASFEParameters", "ForceProblem", "ForceSolution", "Load", "RatioCriterion", "arm_weight", "force_at",
     "solve_forces", "thorax_load", "torque", "ArticularParameters", "elevation_study", "ElevationStudy", "StudyRow",
+    "Sweep", "load_results", "stability_map",
 ]

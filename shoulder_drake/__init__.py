@@ -13,6 +13,7 @@ from .anatomy import (
 )
 from .contact import ArticularParameters
 from .errors import InputError, ModelError, RegistrationError, ShoulderDrakeError, SolverError
+from .interop import anatomy_from_osim, export_opensim, export_study_vtk
 from .forces import (
     METHODS, ASFEParameters, ForceProblem, ForceSolution, Load, RatioCriterion, arm_weight, force_at, solve_forces,
     thorax_load, torque,
@@ -27,5 +28,5 @@ __all__ = [
     "MusclePath", "MusclePaths", "WrapOptions", "wrap", "wrap_many", "moment_arm_identity",
     "METHODS", "ASFEParameters", "ForceProblem", "ForceSolution", "Load", "RatioCriterion", "arm_weight", "force_at",
     "solve_forces", "thorax_load", "torque", "ArticularParameters", "elevation_study", "ElevationStudy", "StudyRow",
-    "Sweep", "load_results", "stability_map",
+    "Sweep", "load_results", "stability_map", "anatomy_from_osim", "export_opensim", "export_study_vtk",
 ]

@@ -16,6 +16,7 @@ import time
 from typing import Sequence
 
 from . import _log
+from ._cli_export import add_export_opensim, add_vtk_arg, check_vtk, vtk_equilibrium, vtk_paths, vtk_study
 from ._cli_args import (
     _add_anatomy_args, _add_common, _add_load_args, _add_method_args, _add_pose_args, _add_what_if_args, _anatomy,
     _articular, _elevations, _finite, _hand_load, _load_from_args, _numbers, _Parser, _pose, _pose_deg, _print_json,
@@ -42,10 +43,16 @@ def cmd_paths(args: argparse.Namespace) -> int:
     from .report import print_paths
     from .wrapping import wrap
 
+    check_vtk(args)
     a = _anatomy(args)
     pose = _pose(args)
     t0 = time.perf_counter()
-    rep = wrap(a, pose, muscles=args.muscles).to_dict()
+    from ._muscle_names import expand_muscle_names
+
+    muscles = expand_muscle_names("--muscles", args.muscles, a.muscles) if args.muscles else None
+    paths = wrap(a, pose, muscles=muscles)
+    vtk_paths(args, a, paths)
+    rep = paths.to_dict()
     rep["wall_time_s"] = time.perf_counter() - t0
     _print_json(rep) if args.json else print_paths(rep)
     return 0
@@ -89,6 +96,7 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
     from .report import print_equilibrium
 
     t0 = time.perf_counter()
+    check_vtk(args)
     a = _anatomy(args)
     pose = _pose(args)
     sol, load, paths = _forces_for(args, a, pose)
@@ -97,6 +105,7 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
         eq = solve_equilibrium_free(cp, pose.R_JH, MuscleMomentModel.from_solution(paths, sol, load, pose))
     else:
         eq = solve_equilibrium(cp, pose.R_JH, sol.joint_reaction_J_N)
+    vtk_equilibrium(args, a, paths, sol, eq, cp)
     rep = eq.to_dict()
     rep.update(force_method=sol.method, force_status=sol.status, joint_reaction_N=sol.joint_reaction_J_N,
                load=load.label, pose_deg=_pose_deg(pose), wall_time_s=time.perf_counter() - t0)
@@ -130,6 +139,7 @@ def cmd_elevation(args: argparse.Namespace) -> int:
     from .studies import elevation_study
 
     out = check_out_dir(args.out, "--out")  # before any work
+    check_vtk(args)
     processes = positive_int("--processes", args.processes)
     elev = _elevations(args)
     params = _articular(args)
@@ -145,6 +155,7 @@ def cmd_elevation(args: argparse.Namespace) -> int:
                          stability_compressions_N=args.stability_compressions_N, processes=processes,
                          cache=not args.no_cache)
     files = st.write(out, figures=True)
+    vtk_study(args, a, st)
     if args.json:
         _print_json({"files": [str(f) for f in files], "timings_s": dict(st.timings_s),
                      "parameters": dict(st.parameters)})
@@ -157,36 +168,38 @@ def cmd_view(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ._checks import id_list
-    from .report import print_view
-    from .studies.scene import screenshot, show, solve_pose
-
     from .studies import MAX_ELEVATION_RAD
+    from .studies.scene import screenshot, show, solve_scene
+    from .studies.scene_page import print_view
 
     elevation = _finite("--elevation-deg", args.elevation_deg, 0.0, math.degrees(MAX_ELEVATION_RAD), " deg")
     if args.port is not None and not 0 <= args.port <= 65535:
         raise InputError(f"--port must be a TCP port in 0..65535 (0: any free one), given {args.port}.")
+    elevations = _elevations(args)
     params = _articular(args)
     hand = _hand_load(args)
     a = _anatomy(args)
-    scene = solve_pose(a, math.radians(elevation), args.method, hand_load_N=hand,
-                       disable=id_list("--disable", args.disable), articular=params)
-    mc = show(scene, port=args.port)
-    print_view(scene, mc.web_url())
+    scene = solve_scene(a, elevations, args.method, start_rad=math.radians(elevation), hand_load_N=hand,
+                        disable=id_list("--disable", args.disable), articular=params)
+    view = show(scene, port=args.port)
+    page = view.serve_page()
+    print_view(view, page)
     if args.screenshot:
-        png = screenshot(mc.web_url(), Path(args.screenshot))
+        png = screenshot(page, Path(args.screenshot))
         if not args.quiet:
             print(f"screenshot: {png}", flush=True)
         if args.duration is None:
             return 0
-    if args.duration is None:
-        if not args.quiet:
-            print("serving; Ctrl-C to stop", flush=True)
-        try:
-            while True:
-                time.sleep(3600)
-        except KeyboardInterrupt:  # the normal way to stop serving
-            return 0
-    time.sleep(max(0.0, _finite("--duration", args.duration, 0.0)))
+    deadline = None if args.duration is None else time.monotonic() + max(0.0, _finite("--duration", args.duration,
+                                                                                           0.0))
+    if deadline is None and not args.quiet:
+        print("serving; Ctrl-C to stop", flush=True)
+    try:
+        while deadline is None or time.monotonic() < deadline:
+            view.poll()  # the elevation slider: redraw the pose it names
+            time.sleep(0.1)
+    except KeyboardInterrupt:  # the normal way to stop serving
+        return 0
     return 0
 
 
@@ -254,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .contact.stability import DEFAULT_METHOD as DEFAULT_RATIO_METHOD
     from .contact.stability import METHODS as RATIO_METHODS
     from .forces import DEFAULT_METHOD, METHODS
-    from .studies.scene import DEFAULT_VIEW_ELEVATION_RAD
+    from .studies.scene import DEFAULT_VIEW_ELEVATION_RAD, DEFAULT_VIEW_ELEVATIONS_RAD
     from .wrapping.bench import DEFAULT_POSES
     from .studies import (
         DEFAULT_BODY_MASS_KG, DEFAULT_PROCESSES, DEFAULT_STABILITY_MARGIN, STABILITY_COMPRESSIONS_N,
@@ -278,7 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("paths", "wrapped muscle paths, lengths and moment arms at one pose", cmd_paths)
     _add_pose_args(p)
-    p.add_argument("--muscles", metavar="IDS", help="comma-separated segment ids (default all)")
+    p.add_argument("--muscles", metavar="IDS", help="comma-separated segment ids or muscle names (default all)")
+    add_vtk_arg(p)
     _add_anatomy_args(p)
 
     p = command("forces", "muscle forces by ASFE or a QP criterion at one pose and load", cmd_forces)
@@ -294,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-labrum", action="store_true", help="remove the labrum")
     p.add_argument("--free-rotations", action="store_true",
                    help="let the humerus rotate too (muscle lines re-aim as it turns)")
+    add_vtk_arg(p)
     _add_pose_args(p)
     _add_load_args(p)
     _add_anatomy_args(p)
@@ -325,13 +340,18 @@ def build_parser() -> argparse.ArgumentParser:
                         "extended as needed")
     p.add_argument("--processes", type=int, default=DEFAULT_PROCESSES, metavar="N")
     p.add_argument("--no-cache", action="store_true", help="recompute the stability table instead of reusing it")
+    add_vtk_arg(p)
     _add_anatomy_args(p)
 
     p = command("view", "3-D Meshcat view of one pose: bones, muscle forces, contact pressure", cmd_view, json=False)
     p.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
                    help="force method (with the contact model's stability limits, as in the study)")
     p.add_argument("--elevation-deg", metavar="DEG", type=float, default=math.degrees(DEFAULT_VIEW_ELEVATION_RAD),
-                   help="GH elevation, scapular plane")
+                   help="GH elevation the view opens at, scapular plane")
+    p.add_argument("--elevations-deg", nargs=3, type=float, metavar=("FROM", "TO", "STEP"),
+                   default=tuple(math.degrees(x) for x in (DEFAULT_VIEW_ELEVATIONS_RAD[0], DEFAULT_VIEW_ELEVATIONS_RAD[-1],
+                                                           DEFAULT_VIEW_ELEVATIONS_RAD[1] - DEFAULT_VIEW_ELEVATIONS_RAD[0])),
+                   help="the poses of the elevation slider, deg (default %(default)s)")
     _add_what_if_args(p)
     p.add_argument("--port", type=int, default=None, metavar="P", help="server port (default: first free from 7000)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -346,6 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--no-labrum", action="store_true", help="remove the labrum")
     g.add_argument("--glenoid-version-deg", type=float, default=0.0, metavar="DEG", help="+ = anteversion")
     _add_anatomy_args(p)
+
+    add_export_opensim(command, DEFAULT_METHOD)
 
     p = command("bench", "measure a stage's speed targets", cmd_bench)
     p.add_argument("stage", choices=BENCHES)

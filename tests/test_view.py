@@ -52,13 +52,14 @@ def _chromium_or_skip() -> str:
 
 
 def test_view_page_renders_in_headless_chromium(tmp_path):
-    """``shoulder-drake view`` serves a Meshcat page on localhost; Chromium renders it with the muscles on it."""
+    """``shoulder-drake view`` serves its page on localhost; Chromium renders it with the muscles on it."""
     exe = _chromium_or_skip()
     from shoulder_drake.studies.scene import screenshot
 
     proc = subprocess.Popen([sys.executable, "-m", "shoulder_drake.cli", "view", "--elevation-deg", "45",
-                             "--port", "0", "--duration", "300"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+                             "--elevations-deg", "40", "50", "10", "--method", "sum-stress2", "--port", "0",
+                             "--duration", "300"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         url, deadline, log = None, time.time() + 240, []
         while url is None and time.time() < deadline:
@@ -66,11 +67,11 @@ def test_view_page_renders_in_headless_chromium(tmp_path):
             if not line:
                 break
             log.append(line)
-            if line.startswith("meshcat: "):
+            if line.startswith("view: "):
                 url = line.split(" ", 1)[1].strip()
         assert url and url.startswith("http://localhost:"), "".join(log)
         html = urllib.request.urlopen(url, timeout=30).read().decode()
-        assert "meshcat" in html.lower()
+        assert "<iframe" in html and "F / Fmax" in html
         png = screenshot(url, tmp_path / "view.png", width=800, height=600, chromium=exe)
         import matplotlib.image
 
@@ -78,10 +79,58 @@ def test_view_page_renders_in_headless_chromium(tmp_path):
         assert img.shape[:2] == (600, 800)
         # Active muscles are drawn orange-red; an empty or unrendered scene has none.
         orange = (img[..., 0] > 0.8) & (img[..., 1] < 0.7) & (img[..., 2] < 0.35)
-        assert orange.sum() > 500, orange.sum()
+        assert orange.sum() > 300, orange.sum()
         # Bone (light beige) is on the page too.
         bone = (np.abs(img[..., 0] - 0.88) < 0.08) & (np.abs(img[..., 1] - 0.85) < 0.08) & (img[..., 2] < 0.82)
-        assert bone.sum() > 500, bone.sum()
+        assert bone.sum() > 300, bone.sum()
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+def _near(img, rgb, tol=0.05) -> int:
+    return int(np.all(np.abs(img - np.asarray(rgb)) < tol, axis=2).sum())
+
+
+def _viridis_bar_pixels(img) -> int:
+    """Pixels of both ends of the pressure colour bar (viridis(0) = #440154, viridis(1) = #fde725), the
+    smaller count, inside the legend's box (lower left, 280 px wide) so the scene's own patch does not count."""
+    box = img[img.shape[0] // 4:, :280]
+    return min(_near(box, (0.267, 0.005, 0.329)), _near(box, (0.993, 0.906, 0.144)))
+
+
+def test_slider_moves_the_study_and_the_legend_is_on_the_page(anatomy, tmp_path):
+    """Issue 16: the legend is on the page, and moving the elevation slider changes the picture."""
+    exe = _chromium_or_skip()
+    import json
+
+    import matplotlib.image
+
+    from shoulder_drake.studies.scene import SLIDER, pressure_scale_Pa, screenshot, show, solve_scene
+
+    scene = solve_scene(anatomy, np.radians([30.0, 90.0]), "sum-stress2")
+    view = show(scene, port=0)
+    try:
+        url = view.serve_page()
+        html = urllib.request.urlopen(url, timeout=30).read().decode()
+        for text in ("muscle force F / Fmax", "contact pressure (MPa)", "supraspinatus", "deltoid", SLIDER):
+            assert text in html, text
+        # The pressure scale adapts to the study: never below its peak, at most 25 % above it.
+        peak = max(float(s.pressure_Pa.max()) for st in scene.states for s in st.surfaces)
+        assert peak <= view.pressure_scale_Pa <= 1.25 * peak == pytest.approx(1.25 * peak)
+        assert f"0-{view.pressure_scale_Pa * 1e-6:g}" in html and pressure_scale_Pa(scene) == view.pressure_scale_Pa
+        state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
+        assert state["elevation_deg"] == 30.0
+        a = matplotlib.image.imread(screenshot(url, tmp_path / "a.png", width=900, height=700, chromium=exe))[..., :3]
+        assert _viridis_bar_pixels(a) > 12  # the legend's colour bar is on the picture
+        assert not view.poll()  # the slider has not moved: nothing redrawn
+        view.meshcat.SetSliderValue(SLIDER, 90.0)  # move the slider, as a user would in the Controls panel
+        assert view.poll() and view.index == 1
+        state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
+        assert state["elevation_deg"] == 90.0
+        b = matplotlib.image.imread(screenshot(url, tmp_path / "b.png", width=900, height=700, chromium=exe))[..., :3]
+        changed = np.abs(a - b).max(axis=2) > 0.1
+        assert changed.mean() > 0.01, changed.mean()  # the arm rose: a visibly different picture
+        assert _viridis_bar_pixels(b) > 12
+    finally:
+        view.close()

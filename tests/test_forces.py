@@ -212,11 +212,18 @@ def test_asfe_records_its_choices(anatomy, sweep):
     s = solve_asfe(prob, RatioCriterion())
     assert s.status == "solved" and s.relative_residual() <= 1e-3
     assert 0.2 <= s.detail("threshold") <= 1.4
-    assert s.detail("loops") > 0 and "tolerance" in s.detail("stop_reason")
-    # The supplement is a level on the ASFE ladder: a whole number of steps, within the cap.
+    assert s.detail("loops") > 0
+    # Either the loop met the tolerance, or it stalled and the completion balanced the rest (said so).
+    assert "tolerance" in s.detail("stop_reason") or (s.detail("stop_reason").startswith("completed")
+                                                      and s.detail("completion_fraction") > 0)
+    # The supplement lies on the ladder, refined between the last unstable level and the first stable one.
     p = sd.ASFEParameters()
-    steps = s.rotator_cuff_supplement_fraction / p.supplement_step
-    assert 0 <= s.rotator_cuff_supplement_fraction <= p.supplement_max and abs(steps - round(steps)) < 1e-9
+    x = s.rotator_cuff_supplement_fraction
+    assert 0 <= x <= p.supplement_max
+    if x > 0:
+        lo, hi = s.detail("supplement_levels")
+        assert s.stable and lo <= x <= hi and hi - lo == pytest.approx(p.supplement_step)
+    assert 0.0 <= s.detail("completion_fraction") < 1.0
 
 
 @pytest.mark.parametrize("k", [1, 3, 5])
@@ -227,8 +234,8 @@ def test_compiled_asfe_equals_the_numpy_reference(anatomy, sweep, k):
     prob = ForceProblem.from_paths(anatomy, sweep[k], arm_weight(sweep[k].pose))
     p = AS.ASFEParameters()
     fast = AS._runs(prob, np.array(p.thresholds), np.zeros(prob.n), p)
-    ref = AS._runs_numpy(prob, np.array(p.thresholds), np.zeros(prob.n), p)
-    assert fast.status == ref.status
+    ref = AS._runs(prob, np.array(p.thresholds), np.zeros(prob.n), p, numpy=True)
+    assert fast.status == ref.status and fast.reason == ref.reason
     assert np.array_equal(fast.loops, ref.loops)
     assert np.allclose(fast.forces, ref.forces, rtol=0, atol=1e-9)
 

@@ -328,7 +328,8 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
     muscles = tuple(
         MuscleSegment(
             id=r.id, name=r.name, muscle=r.muscle, group=r.group, pcsa_m2=r.pcsa_mm2 * 1e-6,
-            fmax_N=SPECIFIC_TENSION_PA * r.pcsa_mm2 * 1e-6, insertion_body=r.insertion_body,
+            fmax_N=SPECIFIC_TENSION_PA * r.pcsa_mm2 * 1e-6 if r.fmax_N is None else r.fmax_N,
+            insertion_body=r.insertion_body,
             origin_body=r.origin_body, p_H_insertion=readonly(ins_snap[k]), p_J_origin=readonly(org_snap[k]),
             p_H_insertion_table=readonly(ins_tab[k]), p_J_origin_table=readonly(org_tab[k]),
             insertion_snap_m=float(ins_d[k]), origin_snap_m=float(org_d[k]),

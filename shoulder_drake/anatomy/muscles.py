@@ -66,6 +66,7 @@ class MuscleRow:
     origin: np.ndarray  # (3,)
     initial_direction: np.ndarray  # (3,) unit
     table4_label: str = ""
+    fmax_N: float | None = None  # the table's own Fmax, N (None: SPECIFIC_TENSION_PA x PCSA)
 
     __repr__ = summary_repr
 
@@ -79,7 +80,7 @@ class MuscleSegment:
     id, name, muscle, group : str
         ``group`` is ``rotator_cuff``, ``deltoid`` or ``other``.
     pcsa_m2 : float, m^2
-    fmax_N : float, N; ``SPECIFIC_TENSION_PA * pcsa_m2``.
+    fmax_N : float, N; the table's ``fmax_N`` column where given, else ``SPECIFIC_TENSION_PA * pcsa_m2``.
     insertion_body, origin_body : str
         One of :data:`BODIES`.
     p_H_insertion : (3,) float, m
@@ -226,6 +227,11 @@ def _parse_row(r: dict, line: str, seen: set[str]) -> MuscleRow:
     pcsa = num("pcsa_mm2")
     if pcsa <= 0:
         raise InputError(f"{where}: column pcsa_mm2 must be positive (mm^2), given {r.get('pcsa_mm2')!r}.")
+    fmax = None
+    if (r.get("fmax_N") or "").strip():  # optional: a table may give each segment its own Fmax
+        fmax = num("fmax_N")
+        if fmax <= 0:
+            raise InputError(f"{where}: column fmax_N must be positive (N) or empty, given {r.get('fmax_N')!r}.")
     group = cell("group")
     if group not in GROUPS:
         raise InputError(f"{where}: column group must be one of {list(GROUPS)}, given {group!r}.")
@@ -250,7 +256,7 @@ def _parse_row(r: dict, line: str, seen: set[str]) -> MuscleRow:
         id=mid, name=cell("name"), muscle=cell("muscle"), group=group,
         pcsa_mm2=pcsa, insertion_body=ins_body, origin_body=org_body,
         insertion=insertion, origin=origin, initial_direction=d / np.linalg.norm(d),
-        table4_label=cell("table4_label"),
+        table4_label=cell("table4_label"), fmax_N=fmax,
     )
 
 

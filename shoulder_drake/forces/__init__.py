@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from ..errors import InputError
 from .asfe import ASFEParameters, solve_asfe
-from .criteria import QP_METHODS, solve_qp
+from .criteria import NLP_METHODS, QP_METHODS, solve_qp
 from .given import given_solution, parse_forces, read_forces_json
 from .loads import Load, PointForce, arm_weight, force_at, tangential_load, thorax_load, torque
 from .problem import ForceProblem
@@ -19,7 +19,7 @@ from .stability import (
     make_criterion,
 )
 
-METHODS = ("asfe",) + QP_METHODS
+METHODS = ("asfe",) + QP_METHODS + NLP_METHODS
 #: The default force method (the thesis's algorithm).
 DEFAULT_METHOD = "asfe"
 #: The default stability criterion of a single force problem (none enforced).
@@ -45,13 +45,13 @@ def solve_forces(problem: ForceProblem, method: str = DEFAULT_METHOD, stability=
                          f"{stability!r}.")
     if method == "asfe":
         return solve_asfe(problem, crit, params)
-    if method in QP_METHODS:
+    if method in QP_METHODS or method in NLP_METHODS:
         return solve_qp(problem, method, crit)
     raise InputError(f"method must be one of {list(METHODS)}, given {method!r}.")
 
 
 __all__ = [
-    "solve_forces", "METHODS", "DEFAULT_METHOD", "DEFAULT_STABILITY", "QP_METHODS", "solve_asfe", "ASFEParameters", "given_solution", "parse_forces",
+    "solve_forces", "METHODS", "DEFAULT_METHOD", "DEFAULT_STABILITY", "QP_METHODS", "NLP_METHODS", "solve_asfe", "ASFEParameters", "given_solution", "parse_forces",
     "read_forces_json", "LoadDependentRatioCriterion", "solve_qp", "ForceProblem", "ForceSolution",
     "Load", "PointForce", "arm_weight", "force_at", "tangential_load", "thorax_load", "torque",
     "RatioCriterion", "GeometricCriterion", "StabilityEval", "make_criterion", "DEFAULT_LIMITS", "DIRECTION_NAMES",

@@ -1,5 +1,5 @@
 """Compiled ASFE main loop (numba): one threshold run, the same steps as
-:func:`shoulder_drake.forces.asfe._runs_numpy`, written as plain loops.
+:func:`shoulder_drake.forces.asfe._run_numpy`, written as plain loops.
 
 numba is used because ASFE's loops are inherently sequential (hundreds to
 a couple of thousand 5 % steps per threshold) and the numpy version spends
@@ -27,13 +27,19 @@ REASONS = (
     "the active set cannot reduce the imbalance",
     "redistribution left no force to apply",
     "forces stopped changing before balance",
-    "stalled: |V| did not fall by 0.01 % for stall_loops loops",
+    "stalled: |V| did not fall by stall_drop within stall_loops loops",
     "max_loops loops without reaching the tolerance",
 )
 
 
 @njit(cache=True)
-def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops, margin):  # pragma: no cover
+def _clip01(x):  # pragma: no cover
+    return min(max(x, 0.0), 1.0)
+
+
+@njit(cache=True)
+def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops, stall_drop, margin, band, ramp,
+            rho):  # pragma: no cover
     K = m.shape[0]
     F = np.minimum(F0, fmax)
     off = np.empty(K, np.bool_)
@@ -45,15 +51,18 @@ def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops
     loops = 0
     sig_tol = tol / np.sqrt(3.0)
     trial = np.zeros(K)
-    active = np.zeros(K, np.bool_)
-    opp_c = np.zeros(K, np.bool_)
+    w = np.zeros(K)
+    o = np.zeros((K, 3))
     sig = np.zeros(3, np.bool_)
     sV = np.zeros(3)
+    Mp = np.zeros(3)
+    Mn = np.zeros(3)
+    L = np.zeros(3)
     while True:
         err = np.sqrt(V[0] * V[0] + V[1] * V[1] + V[2] * V[2])
         if err <= tol:
             return F, 0, loops
-        if err < best_err * (1 - 1e-4):
+        if err < best_err * (1 - stall_drop):
             best_err = err
             best_loop = loops
         if loops - best_loop > stall_loops:
@@ -67,45 +76,52 @@ def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops
             sV[j] = np.sign(V[j])
             if abs(V[j]) > abs(V[c]):
                 c = j
-        s_c = sV[c]
-        n_opp = 0
-        any_free = False
-        pot_sum = 0.0
+        # Role weights o_ij in 0..1: how far segment i opposes V_j (1 beyond ``band``).
         for i in range(K):
-            mic = m[i, c]
-            opp_c[i] = (np.sign(mic) == -s_c) and mic != 0 and able[i]
-            if opp_c[i]:
-                n_opp += 1
-                pot_sum += fmax[i] * abs(mic)
+            for j in range(3):
+                o[i, j] = _clip01(-sV[j] * m[i, j] / band) if able[i] else 0.0
+        n_opp = 0.0
+        pot_sum = 0.0
+        any_free = False
+        for i in range(K):
+            if o[i, c] > 0:
+                n_opp += o[i, c]
+                pot_sum += o[i, c] * fmax[i] * abs(m[i, c])
                 if not off[i]:
                     any_free = True
         if not any_free:
             return F, 1, loops
-        mean_pot = pot_sum / max(n_opp, 1)
-        any_active = False
+        mean_pot = pot_sum / n_opp
+        any_w = False
         for i in range(K):
-            ga = opp_c[i] and fmax[i] * abs(m[i, c]) > th * mean_pot
-            ob = able[i]
-            if ob:
-                for j in range(3):
-                    if sig[j] and not (np.sign(m[i, j]) == -sV[j]):
-                        ob = False
-                        break
-            active[i] = (ga or ob) and not off[i]
-            any_active = any_active or active[i]
-        if not any_active:
+            if off[i]:
+                w[i] = 0.0
+                continue
+            x = fmax[i] * abs(m[i, c]) / mean_pot - th
+            if ramp > 0:
+                ga = _clip01(x / ramp + 0.5)
+            else:
+                ga = 1.0 if x > 0 else 0.0
+            a = o[i, c] * ga
+            b = 1.0
+            for j in range(3):
+                if sig[j]:
+                    b *= o[i, j]
+            w[i] = max(a, b)
+            if w[i] > 0:
+                any_w = True
+        if not any_w:
             for i in range(K):
-                active[i] = opp_c[i] and not off[i]
+                w[i] = 0.0 if off[i] else o[i, c]
         d0 = 0.0
         d1 = 0.0
         d2 = 0.0
         for i in range(K):
-            if active[i]:
-                d0 += R[i] * m[i, 0]
-                d1 += R[i] * m[i, 1]
-                d2 += R[i] * m[i, 2]
-        denom = np.array([d0, d1, d2])
-        fu_c = -V[c] / denom[c] if abs(denom[c]) > 1e-15 else np.nan
+            d0 += w[i] * R[i] * m[i, 0]
+            d1 += w[i] * R[i] * m[i, 1]
+            d2 += w[i] * R[i] * m[i, 2]
+        dc = d0 if c == 0 else (d1 if c == 1 else d2)
+        fu_c = -V[c] / dc if abs(dc) > 1e-15 else np.nan
         dd = d0 * d0 + d1 * d1 + d2 * d2
         fu = -(V[0] * d0 + V[1] * d1 + V[2] * d2) / dd if dd > 0 else np.nan
         if not fu > 0:
@@ -113,10 +129,12 @@ def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops
         if not (np.isfinite(fu) and fu > 0):
             return F, 2, loops
         for i in range(K):
-            trial[i] = R[i] * fu if active[i] else 0.0
+            trial[i] = w[i] * R[i] * fu
         for _ in range(20):
-            Mp = np.zeros(3)
-            Mn = np.zeros(3)
+            for j in range(3):
+                Mp[j] = 0.0
+                Mn[j] = 0.0
+                L[j] = 0.0
             for i in range(K):
                 if trial[i] > 0:
                     for j in range(3):
@@ -125,28 +143,22 @@ def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops
                             Mp[j] += v
                         else:
                             Mn[j] -= v
-            L = np.zeros(3)
             any_bad = False
             for j in range(3):
                 P = Mp[j] if sV[j] < 0 else Mn[j]
                 A = Mn[j] if sV[j] < 0 else Mp[j]
-                if j != c and sig[j] and A >= P and A > 0 and P > 0:
+                if j != c and sig[j] and abs(V[j]) >= rho * abs(V[c]) and P > 0 and A > margin * P * (1 + 1e-9):
                     L[j] = np.log(margin * P / A)
                     any_bad = True
             if not any_bad:
                 break
-            changed = False
             for i in range(K):
                 if trial[i] > 0:
                     lf = 0.0
                     for j in range(3):
-                        if (sV[j] > 0 and m[i, j] > 0) or (sV[j] < 0 and m[i, j] < 0):
-                            lf += L[j]
+                        lf += L[j] * _clip01(sV[j] * m[i, j] / band)
                     if lf != 0.0:
                         trial[i] *= np.exp(lf)
-                        changed = True
-            if not changed:
-                break
         step_max = 0.0
         for i in range(K):
             step_max = max(step_max, shrink * trial[i])
@@ -163,7 +175,10 @@ def run_one(m, fmax, able, R, M_ext, F0, th, shrink, tol, max_loops, stall_loops
         for i in range(K):
             if F[i] >= fmax[i] * (1 - 1e-12):
                 off[i] = True
-        V = M_ext + F @ m
+        for j in range(3):
+            V[j] = M_ext[j]
+            for i in range(K):
+                V[j] += F[i] * m[i, j]
 
 
 _CHECKED = False

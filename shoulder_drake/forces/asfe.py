@@ -23,26 +23,55 @@ V to zero.  One *main loop*:
    grew without bound, e.g. DEL1 over 570 N at 40 deg elevation).  If the
    weighted value is not positive, F_u,c is used.
 4. Redistribution against antagonists (Equ. 16-19): in every component j
-   with |V_j| above the tolerance that has protagonists (active, m_ij
-   opposing V_j), they must out-moment the antagonists (active, m_ij along
-   V_j).  Where they do not, the antagonists' trial forces are scaled by
-   ``redistribution_margin`` * P_j / A_j; repeated until no such component is
-   aggravated (at most 20 passes); component c itself is never scaled
-   against, so its protagonists are only reduced where they aggravate
-   another component that has protagonists of its own.  *Choice:* a component with no
-   protagonist in the active set is left to the loops in which it becomes
-   the largest (scaling its antagonists to zero would stall the algorithm);
-   this is where ASFE's co-contraction comes from.
+   other than c that still matters (|V_j| above the tolerance and at least
+   ``redistribution_min_fraction`` of |V_c|) and has protagonists (active,
+   m_ij opposing V_j), the antagonists' moment A_j may be at most
+   ``redistribution_margin`` x the protagonists' P_j; where it is larger,
+   the antagonists' trial forces are scaled by margin * P_j / A_j (repeated
+   until no component is aggravated, at most 20 passes).  *Choices:* a
+   component with no protagonist in the active set is left to the loops in
+   which it becomes the largest (scaling its antagonists to zero would
+   stall the algorithm); this is where ASFE's co-contraction comes from.
+   Components far smaller than V_c are not redistributed against either
+   (they too are left to later loops): a residual of a few per cent on one
+   axis otherwise vetoed the step on the main one until the run stalled.
 5. Increment (Equ. 21): dF = ``shrink`` * F_trial; cumulative forces are
    clipped at Fmax and a segment that reaches Fmax is switched off for the
    rest of the run (Equ. 20).
 6. Update V; error = |V| (Equ. 22).  Stop with ``converged`` when
    |V| <= ``tolerance`` * |M_ext| (default 0.1 %; |M_ext + F0 m| when the
-   ground-level cuff forces F0 start it off larger), ``infeasible`` when no
-   segment can act (the active set is empty, or a full pass changed nothing),
-   ``not_converged`` after ``max_loops`` or when |V| has not fallen by
-   0.01 % for ``stall_loops`` loops (forces growing in the null space of
-   the moment arms).
+   ground-level cuff forces F0 start it off larger).  A run that cannot
+   reach it (no segment can act, a full pass changed nothing, |V| has not
+   fallen by 5 % within 50 loops, or ``max_loops``) stops there.  *Choice:*
+   a healthy run lowers |V| by about 5 % per loop; one that crawls at a
+   hundredth of that (the active set fights itself) used to run on to the
+   2000-loop cap, and with the completion below nothing is gained by it.
+
+Continuity (*choices*, issue 13).  The thesis's tests are all-or-nothing:
+a segment whose moment arm on an axis crosses zero switches from opposing
+to aggravating, and a segment whose potential crosses ``threshold`` x the
+mean joins group A with its whole PCSA share.  Between neighbouring poses
+that changed the recruitment, and the forces jumped (e.g. ISP2's plane
+moment arm +0.1 -> -0.2 mm between 13 and 14 deg took 68 N off it).  Here
+the roles are graded: a segment opposes V_j with weight
+clip(-sign(V_j) m_ij / ``role_band_m``, 0, 1) (1 beyond 1 mm, as before),
+its membership of group A is that weight times a linear ramp of width
+``threshold_ramp`` around the threshold (0.2, two steps of the sweep), and
+its share in step 3 is the membership weight times R_i.  The mean
+potential is weighted the same way.  Redistribution scales a segment by
+the factors of the axes it is an antagonist on, to the same graded
+weights.  Away from the bands this is the thesis's algorithm exactly.
+
+Completion (*choice*).  A run that stops short of the tolerance on a load
+that some forces within 0..Fmax can balance (an exact LP) is completed:
+its forces are moved to the nearest balanced forces within their bounds,
+nearest in sum ((F_i - F_run,i) / Fmax_i)^2 (a QP, OSQP).  ASFE's
+recruitment stays (the run has usually done > 95 % of the work; the share
+left is recorded as ``completion_fraction``), and a run never fails only
+because the greedy loop stalled in the last per cent.  Without it the
+thresholds that stalled dropped out of the sweep, and the kept solution
+jumped to another threshold's pattern between neighbouring poses.
+``ASFEParameters(completion=False)`` restores the plain loop.
 
 Outer loops:
 
@@ -51,15 +80,22 @@ Outer loops:
 * Stability: if a criterion is given and the kept solution is unstable,
   every rotator-cuff segment starts from a ground-level force x * Fmax,
   x raised by ``supplement_step`` up to ``supplement_max``, and the sweep
-  is rerun; the first stable solution is returned with x recorded.  If none
-  is stable, the last balanced one is returned with ``stable = False``.
+  is rerun (thesis).  At the first stable level the supplement is refined
+  between that level and the last balanced unstable one (*choice*): the
+  forces are interpolated linearly between the two solutions (both
+  balanced, so every mixture is) and the mixture is bisected to the
+  stability limit; x is interpolated the same way.  A whole step (1 % of
+  Fmax on every cuff segment) otherwise jumped the reaction by tens of
+  newtons where the level changed between poses.  If no level is stable,
+  the last balanced solution is returned with ``stable = False``.
 
 If no threshold run converges, the result is ``infeasible`` only when an
 exact LP confirms that no forces within their bounds balance the load;
-otherwise ASFE itself failed and the result is ``not_converged``.
+otherwise ASFE itself failed and the result is ``not_converged`` (only
+possible with ``completion=False``).
 
 The main loop runs compiled (``_asfe_kernel.run_one``, numba); the numpy
-version :func:`_runs_numpy` is the readable reference and the test oracle.
+version :func:`_run_numpy` is the readable reference and the test oracle.
 """
 
 from __future__ import annotations
@@ -69,137 +105,143 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
 
 @dataclass(frozen=True, kw_only=True)
 class ASFEParameters:
-    """ASFE's parameters; defaults are the thesis's values (SPEC §3)."""
+    """ASFE's parameters; defaults are the thesis's values (SPEC §3) and the choices of the module docstring.
+
+    Attributes
+    ----------
+    thresholds : group-A thresholds of the sweep (fractions of the mean potential moment)
+    shrink : step fraction of the trial forces per main loop (Equ. 21)
+    tolerance : stop when |V| <= tolerance x the starting moment
+    max_loops : main-loop cap
+    stall_loops, stall_drop : a run has stalled when |V| has not fallen by ``stall_drop`` (a fraction) within
+        ``stall_loops`` loops (a healthy run falls by about ``shrink`` per loop)
+    redistribution_margin : antagonists may give at most this fraction of the protagonists' moment
+    redistribution_min_fraction : components smaller than this fraction of |V_c| are not redistributed against
+    role_band_m : m, moment arms below this are graded roles (opposing / aggravating), not all-or-nothing
+    threshold_ramp : width of the linear group-A membership ramp around the threshold
+    supplement_step, supplement_max : the rotator-cuff ground level's ladder (fractions of Fmax)
+    completion : complete stalled runs to the nearest balanced forces (module docstring)
+    """
 
     thresholds: tuple[float, ...] = tuple(np.round(np.arange(0.2, 1.4001, 0.1), 10))
     shrink: float = 0.05
     tolerance: float = 1e-3
     max_loops: int = 2000
-    stall_loops: int = 100
+    stall_loops: int = 50
+    stall_drop: float = 0.05
     redistribution_margin: float = 0.9
+    redistribution_min_fraction: float = 0.1
+    role_band_m: float = 1e-3
+    threshold_ramp: float = 0.2
     supplement_step: float = 0.01
     supplement_max: float = 0.5
+    completion: bool = True
+
+    def __post_init__(self) -> None:
+        th = np.asarray(self.thresholds, float)
+        if th.ndim != 1 or len(th) == 0 or not np.all(np.isfinite(th)) or np.any(th < 0):
+            raise InputError(f"thresholds must be a non-empty sequence of finite values >= 0, given {self.thresholds!r}.")
+        for name, lo, hi in (("shrink", 0.0, 1.0), ("tolerance", 0.0, 1.0), ("redistribution_margin", 0.0, 1.0),
+                             ("supplement_step", 0.0, 1.0), ("supplement_max", 0.0, 1.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and lo < v <= hi):
+                raise InputError(f"{name} must lie in ({lo:g}, {hi:g}], given {v!r}.")
+        for name in ("redistribution_min_fraction", "role_band_m", "threshold_ramp", "stall_drop"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and 0.0 <= v < 1.0):
+                raise InputError(f"{name} must lie in [0, 1), given {v!r}.")
+        for name in ("max_loops", "stall_loops"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                raise InputError(f"{name} must be an integer >= 1, given {v!r}.")
 
 
 @dataclass
 class _Runs:
     forces: np.ndarray  # (T, K)
-    status: list[str]
+    status: list[str]  # converged / infeasible / not_converged, after completion
     loops: np.ndarray  # (T,)
     reason: list[str]
+    completion: np.ndarray  # (T,) share of the starting moment left to the completion (0: the loop converged)
 
 
-def _runs_numpy(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
-    """All threshold runs at once, in lockstep (arrays (T, K)); each stops on its own.
+def _run_numpy(problem: ForceProblem, th: float, F0: np.ndarray, p: ASFEParameters) -> tuple[np.ndarray, int, int]:
+    """One threshold run in numpy: (forces (K,), code, loops); codes as :data:`._asfe_kernel.REASONS`.
 
-    The reference implementation in numpy; :func:`_runs` uses the compiled
-    kernel, which performs the same steps.
+    The readable reference of the compiled kernel, which performs the same steps.
     """
     m = problem.moment_arms_m  # (K, 3)
     fmax = problem.fmax_N
     able = problem.enabled & (fmax > 0)
-    R = problem.pcsa_m2 / problem.pcsa_m2.max()  # PCSA ratio to the reference (largest) segment
-    T = len(thresholds)
-    F = np.tile(np.minimum(F0, fmax), (T, 1))
-    off = np.tile(~able, (T, 1)) | (F >= fmax)
+    R = problem.pcsa_m2 / problem.pcsa_m2.max()
+    band = p.role_band_m
+    F = np.minimum(F0, fmax)
+    off = ~able | (F >= fmax)
     tol = _tolerance(problem, F0, p)
-    V = problem.external_moment_Nm + F @ m  # (T, 3)
-    status = [""] * T
-    reason = [""] * T
-    loops = np.zeros(T, np.int64)
-    running = np.ones(T, bool)
-    m_pos, m_neg = np.maximum(m, 0.0), np.minimum(m, 0.0)
-    is_pos, is_neg = (m > 0).astype(float), (m < 0).astype(float)
-    th = np.asarray(thresholds, float)[:, None]
-    rows = np.arange(T)
-
-    def stop(mask: np.ndarray, st: str, why: str) -> None:
-        hit = mask & running
-        if hit.any():
-            for t in np.flatnonzero(hit):
-                status[t], reason[t] = st, why
-            running[hit] = False
-
-    best_err = np.full(T, np.inf)
-    best_loop = np.zeros(T, np.int64)
+    V = problem.external_moment_Nm + F @ m
+    best_err, best_loop, loops = np.inf, 0, 0
     while True:
-        err = np.linalg.norm(V, axis=1)
-        stop(err <= tol, "converged", f"|V| <= tolerance {tol:.3g} N m")
-        improved = err < best_err * (1 - 1e-4)
-        best_err = np.where(improved, err, best_err)
-        best_loop = np.where(improved, loops, best_loop)
-        stop(loops - best_loop > p.stall_loops, "not_converged",
-             f"stalled: |V| did not fall for {p.stall_loops} loops")
-        stop(loops >= p.max_loops, "not_converged", f"{p.max_loops} loops without reaching the tolerance")
-        if not running.any():
-            break
-        loops[running] += 1
-        sig = np.abs(V) > tol / np.sqrt(3)  # (T, 3) components that still matter
-        c = np.argmax(np.abs(V), axis=1)  # (T,)
-        Vc = V[rows, c]
-        mc = m[:, c].T  # (T, K)
-        opp_c = (np.sign(mc) == -np.sign(Vc)[:, None]) & (mc != 0) & able
-        free = opp_c & ~off
-        stop(~free.any(axis=1), "infeasible", "no free segment opposes the largest imbalance")
-        potential = fmax * np.abs(mc)
-        n_opp = np.maximum(opp_c.sum(1), 1)
-        mean_pot = (potential * opp_c).sum(1) / n_opp
-        group_a = opp_c & (potential > th * mean_pot[:, None])
-        sV = np.sign(V)  # (T, 3)
-        # Group B: opposes every significant component (counted with two products).
-        sigf = sig.astype(float)
-        n_opp_all = (sigf * (sV < 0)) @ is_pos.T + (sigf * (sV > 0)) @ is_neg.T  # (T, K)
-        opp_all = (n_opp_all == sig.sum(1)[:, None]) & able
-        active = (group_a | opp_all) & ~off
-        active = np.where(active.any(1)[:, None], active, free)
-        # Equ. 14, per component, then averaged (choices in the module docstring).
-        denom = (active * R) @ m  # (T, 3)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fu_j = np.where(np.abs(denom) > 1e-15, -V / denom, np.nan)
-        fu_c = fu_j[rows, c]
-        # Weighted average of the three F_u,j with weights d_j^2: the least-squares
-        # F_u = -(V . d) / |d|^2 along d = sum R_i m_i, so every step lowers |V|.
-        dd = (denom * denom).sum(1)
-        fu = np.where(dd > 0, -(V * denom).sum(1) / np.where(dd > 0, dd, 1.0), np.nan)
-        fu = np.where(fu > 0, fu, fu_c)
-        stop(~np.isfinite(fu) | (fu <= 0), "infeasible", "the active set cannot reduce the imbalance")
-        fu = np.where(running & np.isfinite(fu) & (fu > 0), fu, 0.0)
-        trial = active * R * fu[:, None]  # (T, K)
-        # Redistribution against antagonists (Equ. 16-19).  The moments on the
-        # positive and negative side of each axis are two matrix products.
+        err = float(np.sqrt(V @ V))
+        if err <= tol:
+            return F, 0, loops
+        if err < best_err * (1 - p.stall_drop):
+            best_err, best_loop = err, loops
+        if loops - best_loop > p.stall_loops:
+            return F, 5, loops
+        if loops >= p.max_loops:
+            return F, 6, loops
+        loops += 1
+        sig = np.abs(V) > tol / np.sqrt(3.0)
+        sV = np.sign(V)
+        c = int(np.argmax(np.abs(V)))
+        o = np.where(able[:, None], np.clip(-sV * m / band, 0.0, 1.0), 0.0)  # (K, 3) opposing weights
+        if not np.any((o[:, c] > 0) & ~off):
+            return F, 1, loops
+        pot = fmax * np.abs(m[:, c])
+        mean_pot = (o[:, c] * pot).sum() / o[:, c].sum()
+        x = pot / mean_pot - th
+        ga = np.clip(x / p.threshold_ramp + 0.5, 0.0, 1.0) if p.threshold_ramp > 0 else (x > 0).astype(float)
+        b = np.prod(np.where(sig, o, 1.0), axis=1)
+        w = np.where(off, 0.0, np.maximum(o[:, c] * ga, b))
+        if not np.any(w > 0):
+            w = np.where(off, 0.0, o[:, c])
+        d = (w * R) @ m
+        fu_c = -V[c] / d[c] if abs(d[c]) > 1e-15 else np.nan
+        dd = float(d @ d)
+        fu = -float(V @ d) / dd if dd > 0 else np.nan
+        if not fu > 0:
+            fu = fu_c
+        if not (np.isfinite(fu) and fu > 0):
+            return F, 2, loops
+        trial = w * R * fu
+        antagonist = np.clip(sV * m / band, 0.0, 1.0)  # (K, 3)
         for _ in range(20):
-            Mp = trial @ m_pos
-            Mn = -(trial @ m_neg)
-            P = np.where(sV < 0, Mp, Mn)  # protagonists oppose V
-            A = np.where(sV < 0, Mn, Mp)
-            bad = sig & (A >= P) & (A > 0) & (P > 0)
-            bad[rows, c] = False
+            M = trial[:, None] * m
+            Mp, Mn = np.where(M > 0, M, 0.0).sum(0), -np.where(M < 0, M, 0.0).sum(0)
+            P, A = np.where(sV < 0, Mp, Mn), np.where(sV < 0, Mn, Mp)
+            bad = (sig & (np.abs(V) >= p.redistribution_min_fraction * abs(V[c])) & (P > 0)
+                   & (A > p.redistribution_margin * P * (1 + 1e-9)))
+            bad[c] = False
             if not bad.any():
                 break
-            # Antagonists of axis j (m_ij along V_j) get the factor of axis j;
-            # the product over axes is exp of a sum of logs, as two products.
-            L = np.log(np.where(bad, p.redistribution_margin * P / np.where(A > 0, A, 1.0), 1.0))  # (T, 3)
-            logf = (L * (sV > 0)) @ is_pos.T + (L * (sV < 0)) @ is_neg.T  # (T, K)
-            if not np.any(logf[trial > 0]):
-                break
-            trial = np.where(trial > 0, trial * np.exp(logf), trial)
-        step = p.shrink * trial
-        stop(running & (step.max(1) <= 0), "infeasible", "redistribution left no force to apply")
-        step[~running] = 0.0
-        F_new = np.minimum(F + step, fmax)
-        V_new = problem.external_moment_Nm + F_new @ m
-        stalled = running & np.all(np.abs(F_new - F) <= 1e-12, axis=1)
-        stop(stalled, "infeasible", "forces stopped changing before balance")
+            L = np.where(bad, np.log(p.redistribution_margin * P / np.where(bad, A, 1.0)), 0.0)
+            lf = antagonist @ L
+            trial = np.where((trial > 0) & (lf != 0.0), trial * np.exp(lf), trial)
+        if np.max(p.shrink * trial) <= 0:
+            return F, 3, loops
+        F_new = np.minimum(F + p.shrink * trial, fmax)
+        if not np.any(np.abs(F_new - F) > 1e-12):
+            return F_new, 4, loops
         F = F_new
         off |= F >= fmax * (1 - 1e-12)
-        V = V_new
-    return _Runs(F, status, loops, reason)
+        V = problem.external_moment_Nm + F @ m
 
 
 def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> float:
@@ -214,8 +256,60 @@ def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> floa
     return p.tolerance * max(ext, start, 1e-9)
 
 
-def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters) -> _Runs:
-    """All threshold runs with the compiled kernel (same steps as :func:`_runs_numpy`)."""
+def _start_moment(problem: ForceProblem, F0: np.ndarray) -> float:
+    return max(float(np.linalg.norm(problem.external_moment_Nm)),
+               float(np.linalg.norm(problem.external_moment_Nm + np.minimum(F0, problem.fmax_N) @ problem.moment_arms_m)),
+               1e-9)
+
+
+class _Completer:
+    """Nearest balanced forces to a run's, within 0..Fmax, in sum ((dF_i) / Fmax_i)^2 (OSQP).
+
+    One OSQP problem per force problem (the moment rows and bounds do not
+    change between runs); each run only updates the linear term.
+    """
+
+    def __init__(self, problem: ForceProblem) -> None:
+        from .criteria import balance_feasible
+
+        self.problem = problem
+        self.feasible = balance_feasible(problem)
+        self.fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
+        self._solver = None
+
+    def _setup(self):
+        import osqp
+        import scipy.sparse as sp
+
+        K = self.problem.n
+        up = np.where(self.fmax > 0, 1.0, 0.0)
+        # Variables y = F / Fmax (unit scale); a disabled segment has the bounds 0..0.
+        A = sp.csc_matrix(np.vstack([self.problem.moment_arms_m.T * self.fmax, np.eye(K)]))
+        rhs = -self.problem.external_moment_Nm
+        solver = osqp.OSQP()
+        solver.setup(sp.identity(K, format="csc"), np.zeros(K), A, np.r_[rhs, np.zeros(K)], np.r_[rhs, up],
+                     verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=20000)
+        return solver
+
+    def __call__(self, F: np.ndarray) -> np.ndarray | None:
+        """The completed forces (K,), N, or None when no balanced forces exist or OSQP fails."""
+        import osqp
+
+        if not self.feasible:
+            return None
+        if self._solver is None:
+            self._solver = self._setup()
+        s = 1.0 / np.where(self.fmax > 0, self.fmax, 1.0)
+        self._solver.update(q=-np.asarray(F, float) * s)
+        res = self._solver.solve(raise_error=False)
+        if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+            return None
+        return np.clip(res.x, 0.0, np.where(self.fmax > 0, 1.0, 0.0)) * self.fmax
+
+
+def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters,
+          numpy: bool = False, completer: _Completer | None = None) -> _Runs:
+    """All threshold runs (compiled kernel, or :func:`_run_numpy`), each completed where it stalled."""
     from ._asfe_kernel import REASONS, run_one_checked as run_one
 
     m = np.ascontiguousarray(problem.moment_arms_m, dtype=float)
@@ -223,21 +317,39 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     able = problem.enabled & (fmax > 0)
     R = problem.pcsa_m2 / problem.pcsa_m2.max()
     tol = _tolerance(problem, F0, p)
-    forces, status, loops, reason = [], [], [], []
+    start = _start_moment(problem, F0)
+    forces, status, loops, reason, share = [], [], [], [], []
     for th in thresholds:
-        F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment_Nm, float),
-                             np.asarray(F0, float), float(th), p.shrink, tol, p.max_loops, p.stall_loops,
-                             p.redistribution_margin)
-        forces.append(F)
-        status.append("converged" if code == 0 else "infeasible" if code <= 4 else "not_converged")
+        if numpy:
+            F, code, n = _run_numpy(problem, float(th), np.asarray(F0, float), p)
+        else:
+            F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment_Nm, float),
+                                 np.asarray(F0, float), float(th), p.shrink, tol, p.max_loops, p.stall_loops, p.stall_drop,
+                                 p.redistribution_margin, p.role_band_m, p.threshold_ramp,
+                                 p.redistribution_min_fraction)
+        left = 0.0
+        if code == 0:
+            st, why = "converged", f"|V| <= tolerance {tol:.3g} N m"
+        else:
+            st = "infeasible" if code <= 4 else "not_converged"
+            why = REASONS[code]
+            if p.completion:
+                completer = completer or _Completer(problem)
+                F_c = completer(F)
+                if F_c is not None:
+                    left = float(np.linalg.norm(problem.external_moment_Nm + F @ problem.moment_arms_m)) / start
+                    F, st, why = F_c, "converged", f"completed ({why}; {100 * left:.2g} % of the moment left)"
+        forces.append(np.asarray(F, float))
+        status.append(st)
         loops.append(n)
-        reason.append(f"|V| <= tolerance {tol:.3g} N m" if code == 0 else REASONS[code])
-    return _Runs(np.array(forces), status, np.array(loops, np.int64), reason)
+        reason.append(why)
+        share.append(left)
+    return _Runs(np.array(forces), status, np.array(loops, np.int64), reason, np.array(share))
 
 
-def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters):
+def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters, completer: _Completer | None = None):
     """Run the threshold sweep; (best index or None, runs).  Best = converged with the smallest resultant."""
-    runs = _runs(problem, np.asarray(p.thresholds, float), F0, p)
+    runs = _runs(problem, np.asarray(p.thresholds, float), F0, p, completer=completer)
     best, best_norm = None, np.inf
     for t, st in enumerate(runs.status):
         if st == "converged":
@@ -245,6 +357,19 @@ def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters):
             if n < best_norm:
                 best, best_norm = t, n
     return best, runs
+
+
+def _refine(problem: ForceProblem, stability, F_lo: np.ndarray, F_hi: np.ndarray, iterations: int = 30) -> float:
+    """Smallest mixture weight lam in (0, 1] with (1 - lam) F_lo + lam F_hi stable (F_hi stable), by bisection."""
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        F = (1.0 - mid) * F_lo + mid * F_hi
+        if stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F)).stable:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | None = None) -> ForceSolution:
@@ -262,32 +387,53 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
     ForceSolution
         ``details`` holds ``threshold``, ``loops`` (main loops of the kept
         run), ``total_loops`` (all runs), ``stop_reason``,
-        ``supplement_sweeps`` and ``thresholds_converged``.
+        ``supplement_sweeps``, ``thresholds_converged`` (runs that met the
+        tolerance by themselves), ``thresholds_completed`` and
+        ``completion_fraction`` (share of the moment the completion balanced
+        in the kept run; 0 when its loop converged) and, when the supplement
+        was refined between two levels, ``supplement_levels`` (the two) and
+        ``supplement_mixture``.
     """
     p = params or ASFEParameters()
+    if not isinstance(p, ASFEParameters):
+        raise InputError(f"params must be ASFEParameters or None, given {type(params).__name__}.")
     t0 = time.perf_counter()
     F0 = np.zeros(problem.n)
-    best, runs = _sweep(problem, F0, p)
+    completer = _Completer(problem) if p.completion else None
+    best, runs = _sweep(problem, F0, p, completer)
     total = int(runs.loops.sum())
     sweeps = 1
     x = 0.0
+    extra: dict = {}
+    F_best = None if best is None else runs.forces[best]
     rc = problem.rotator_cuff & problem.enabled
     if best is not None and stability is not None and problem.glenoid is not None and rc.any():
-        ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(runs.forces[best]))
+        ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_best))
         n_steps = int(round(p.supplement_max / p.supplement_step))
         k = 0
+        F_prev, x_prev = F_best, 0.0
         while not ev.stable and k < n_steps:  # raise the ground level step by step (thesis)
             k += 1
             level = k * p.supplement_step
-            cand, cr = _sweep(problem, np.where(rc, level * problem.fmax_N, 0.0), p)
+            cand, cr = _sweep(problem, np.where(rc, level * problem.fmax_N, 0.0), p, completer)
             sweeps += 1
             total += int(cr.loops.sum())
             if cand is None:
                 continue
-            best, runs, x = cand, cr, level
-            ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(runs.forces[best]))
+            best, runs, x, F_best = cand, cr, level, cr.forces[cand]
+            ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_best))
+            if ev.stable:  # refine between the last unstable level and this one (module docstring)
+                lam = _refine(problem, stability, F_prev, F_best)
+                F_best = (1.0 - lam) * F_prev + lam * F_best
+                x = (1.0 - lam) * x_prev + lam * level
+                extra = dict(supplement_levels=(x_prev, level), supplement_mixture=lam)
+            else:
+                F_prev, x_prev = F_best, level
     common = dict(total_loops=total, supplement_sweeps=sweeps,
-                  thresholds_converged=int(sum(st == "converged" for st in runs.status)))
+                  thresholds_converged=int(sum(st == "converged" and s == 0 for st, s in zip(runs.status,
+                                                                                              runs.completion))),
+                  thresholds_completed=int(sum(st == "converged" and s > 0 for st, s in zip(runs.status,
+                                                                                             runs.completion))))
     if best is None:
         from .criteria import balance_feasible
 
@@ -300,10 +446,11 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
             st, why = "infeasible", "no forces within 0..Fmax balance the external moment (LP certificate)"
         return make_solution(problem, "asfe", st, runs.forces[t], stability, time.perf_counter() - t0, supplement=x,
                              threshold=float(p.thresholds[t]), loops=int(runs.loops[t]), stop_reason=why,
-                             asfe_reason=runs.reason[t], **common)
-    return make_solution(problem, "asfe", "converged", runs.forces[best], stability, time.perf_counter() - t0,
+                             asfe_reason=runs.reason[t], completion_fraction=0.0, **common)
+    return make_solution(problem, "asfe", "converged", F_best, stability, time.perf_counter() - t0,
                          supplement=x, threshold=float(p.thresholds[best]), loops=int(runs.loops[best]),
-                         stop_reason=runs.reason[best], **common)
+                         stop_reason=runs.reason[best], completion_fraction=float(runs.completion[best]),
+                         **common, **extra)
 
 
 __all__ = ["solve_asfe", "ASFEParameters"]

@@ -37,6 +37,8 @@ from .results import ForceSolution, make_solution
 from .stability import GeometricCriterion, RatioCriterion
 
 QP_METHODS = ("sum-force2", "sum-stress2", "sum-activation2", "min-max-stress")
+#: Convex criteria that are not QPs, solved from the sum-activation2 solution (:mod:`.polynomial`).
+NLP_METHODS = ("sum-activation3",)
 
 _SETTINGS = dict(verbose=False, eps_abs=1e-9, eps_rel=1e-9, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
                  polishing=True, max_iter=20000, polish_refine_iter=10)
@@ -106,8 +108,14 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     -------
     ForceSolution
     """
+    if method in NLP_METHODS:
+        from .polynomial import solve_polynomial
+
+        start = _solve_qp(problem, "sum-activation2", stability)
+        rows = None if stability is None else _stability_rows(problem, stability)
+        return solve_polynomial(problem, stability, start, rows)
     if method not in QP_METHODS:
-        raise InputError(f"method must be one of {list(QP_METHODS)}, given {method!r}.")
+        raise InputError(f"method must be one of {list(QP_METHODS + NLP_METHODS)}, given {method!r}.")
     t0 = time.perf_counter()
     K = problem.n
     en = problem.enabled & (problem.fmax_N > 0)

@@ -156,7 +156,8 @@ class ForceProblem:
         segs = [anatomy.muscle(i) for i in paths.ids]
         pcsa = np.array([s.pcsa_m2 * scale.get(s.id, 1.0) for s in segs])
         enabled = np.array([s.id not in off for s in segs])
-        fmax = np.where(enabled, SPECIFIC_TENSION_PA * pcsa, 0.0)
+        # The segment's own Fmax (a table may give it), scaled with its PCSA.
+        fmax = np.where(enabled, np.array([s.fmax_N * scale.get(s.id, 1.0) for s in segs]), 0.0)
         return cls._build(paths.pose, paths.ids, paths.moment_arms_m, paths.lines_of_action, pcsa, fmax,
                           np.array([s.is_rotator_cuff for s in segs]), enabled, load,
                           anatomy.glenoid if glenoid is None else glenoid)

@@ -1,0 +1,87 @@
+"""The polynomial activation criterion sum (F_i / Fmax_i)^p (Crowninshield & Brand 1981), p = 3.
+
+What OpenSim's static-optimisation users commonly run.  With activations
+a = F / Fmax in [0, 1] the objective sum a_i^3 is convex on the feasible
+set, and the constraints are those of the QP criteria (SPEC §4): the three
+moment equations and, optionally, the stability cone (linear in F).  It is
+solved by SciPy's SLSQP (sequential least squares programming, a
+general nonlinear-programming solver) with the exact gradient, started
+from the sum (F/Fmax)^2 solution of the same constraints, which OSQP
+provides and which is feasible.  Status: ``solved`` when SLSQP reports
+success and the moment residual is within 0.1 % (as for the QPs);
+``infeasible`` when the QP start is (OSQP's certificate: the constraints
+are the same); ``not_converged`` otherwise, with SLSQP's message in
+``details["solver_status"]``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .problem import ForceProblem
+from .results import ForceSolution, make_solution
+
+#: The exponent of the polynomial criterion.
+EXPONENT = 3
+
+
+def solve_polynomial(problem: ForceProblem, stability, start: ForceSolution, rows) -> ForceSolution:
+    """Minimise sum (F/Fmax)^3 from the feasible ``start`` (the sum-activation2 solution of the same rows).
+
+    Parameters
+    ----------
+    problem : ForceProblem
+    stability : the criterion the result is judged by (None: unconstrained)
+    start : ForceSolution of ``sum-activation2`` under the same constraints
+    rows : (G (k, K), g0 (k,)) stability rows G F <= g0, or None
+
+    Returns
+    -------
+    ForceSolution with ``method == "sum-activation3"``
+    """
+    from scipy.optimize import minimize
+
+    t0 = time.perf_counter()
+    method = "sum-activation3"
+    if start.status != "solved":
+        return make_solution(problem, method, start.status, start.forces_N, stability, time.perf_counter() - t0,
+                             solver="slsqp (not run: the sum-activation2 start is " + start.status + ")",
+                             solver_status=start.status)
+    en = problem.enabled & (problem.fmax_N > 0)
+    fmax = np.where(en, problem.fmax_N, 0.0)
+    idx = np.flatnonzero(en)
+    fm = fmax[idx]
+    A_eq = problem.moment_arms_m[idx].T * fm  # (3, n) moment of activations
+    b_eq = -problem.external_moment_Nm
+    # Only the independent moment rows (SLSQP refuses a rank-deficient equality set,
+    # e.g. muscles acting on one axis): A a = b  <=>  S V^T a = U^T b on the rows with S > 0.
+    U, S, Vt = np.linalg.svd(A_eq, full_matrices=False)
+    keep = S > 1e-9 * max(float(S.max()), 1e-300)
+    A_r, b_r = S[keep, None] * Vt[keep], U[:, keep].T @ b_eq
+    scale = max(float(np.abs(b_r).max(initial=0.0)), float(np.abs(A_r).max(initial=0.0)), 1e-9)
+    cons = [{"type": "eq", "fun": lambda a: (A_r @ a - b_r) / scale, "jac": lambda a: A_r / scale}]
+    if rows is not None:
+        G, g0 = rows
+        Ga = G[:, idx] * fm
+        gs = np.maximum(np.abs(Ga).max(axis=1), 1e-12)
+        cons.append({"type": "ineq", "fun": lambda a: (g0 - Ga @ a) / gs, "jac": lambda a: -Ga / gs[:, None]})
+    a0 = np.clip(start.forces_N[idx] / fm, 0.0, 1.0)
+    f0 = max(float(np.sum(a0 ** EXPONENT)), 1e-12)  # objective O(1) whatever the load
+    res = minimize(lambda a: float(np.sum(a ** EXPONENT)) / f0, a0, jac=lambda a: EXPONENT * a ** (EXPONENT - 1) / f0,
+                   bounds=[(0.0, 1.0)] * len(idx), constraints=cons, method="SLSQP",
+                   options={"maxiter": 500, "ftol": 1e-12})
+    F = np.zeros(problem.n)
+    F[idx] = np.clip(res.x, 0.0, 1.0) * fm
+    ref = max(float(np.linalg.norm(problem.external_moment_Nm)), float(np.linalg.norm(F @ np.abs(problem.moment_arms_m))))
+    ok = bool(res.success) and np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6)
+    if rows is not None and ok:
+        G, g0 = rows
+        ok = bool(np.all(G @ F <= g0 + 1e-6 * max(1.0, float(np.abs(g0).max()))))
+    return make_solution(problem, method, "optimal" if ok else "not_converged", F, stability,
+                         time.perf_counter() - t0, solver="slsqp", solver_status=str(res.message),
+                         iterations=int(res.nit), objective=float(np.sum((F[idx] / fm) ** EXPONENT)))
+
+
+__all__ = ["solve_polynomial", "EXPONENT"]

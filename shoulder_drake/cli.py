@@ -268,6 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .contact.stability import METHODS as RATIO_METHODS
     from .forces import DEFAULT_METHOD, METHODS
     from .studies.scene import DEFAULT_VIEW_ELEVATION_RAD, DEFAULT_VIEW_ELEVATIONS_RAD
+
+    v = [round(math.degrees(x), 9) for x in DEFAULT_VIEW_ELEVATIONS_RAD]
+    VIEW_ELEVATIONS_DEG = (v[0], v[-1], v[1] - v[0])  # FROM TO STEP of the view's slider
     from .wrapping.bench import DEFAULT_POSES
     from .studies import (
         DEFAULT_BODY_MASS_KG, DEFAULT_PROCESSES, DEFAULT_STABILITY_MARGIN, STABILITY_COMPRESSIONS_N,
@@ -349,8 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--elevation-deg", metavar="DEG", type=float, default=math.degrees(DEFAULT_VIEW_ELEVATION_RAD),
                    help="GH elevation the view opens at, scapular plane")
     p.add_argument("--elevations-deg", nargs=3, type=float, metavar=("FROM", "TO", "STEP"),
-                   default=tuple(math.degrees(x) for x in (DEFAULT_VIEW_ELEVATIONS_RAD[0], DEFAULT_VIEW_ELEVATIONS_RAD[-1],
-                                                           DEFAULT_VIEW_ELEVATIONS_RAD[1] - DEFAULT_VIEW_ELEVATIONS_RAD[0])),
+                   default=VIEW_ELEVATIONS_DEG,
                    help="the poses of the elevation slider, deg (default %(default)s)")
     _add_what_if_args(p)
     p.add_argument("--port", type=int, default=None, metavar="P", help="server port (default: first free from 7000)")

@@ -72,7 +72,7 @@ def test_view_page_renders_in_headless_chromium(tmp_path):
         assert url and url.startswith("http://localhost:"), "".join(log)
         html = urllib.request.urlopen(url, timeout=30).read().decode()
         assert "<iframe" in html and "F / Fmax" in html
-        png = screenshot(url, tmp_path / "view.png", width=800, height=600, chromium=exe)
+        png = screenshot(url, tmp_path / "view.png", width=800, height=600, chromium=exe, timeout_s=400)
         import matplotlib.image
 
         img = matplotlib.image.imread(png)[..., :3]
@@ -121,14 +121,15 @@ def test_slider_moves_the_study_and_the_legend_is_on_the_page(anatomy, tmp_path)
         assert f"0-{view.pressure_scale_Pa * 1e-6:g}" in html and pressure_scale_Pa(scene) == view.pressure_scale_Pa
         state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
         assert state["elevation_deg"] == 30.0
-        a = matplotlib.image.imread(screenshot(url, tmp_path / "a.png", width=900, height=700, chromium=exe))[..., :3]
+        shot = dict(width=900, height=700, chromium=exe, timeout_s=400)  # generous: 2 shared cores
+        a = matplotlib.image.imread(screenshot(url, tmp_path / "a.png", **shot))[..., :3]
         assert _viridis_bar_pixels(a) > 12  # the legend's colour bar is on the picture
         assert not view.poll()  # the slider has not moved: nothing redrawn
         view.meshcat.SetSliderValue(SLIDER, 90.0)  # move the slider, as a user would in the Controls panel
         assert view.poll() and view.index == 1
         state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
         assert state["elevation_deg"] == 90.0
-        b = matplotlib.image.imread(screenshot(url, tmp_path / "b.png", width=900, height=700, chromium=exe))[..., :3]
+        b = matplotlib.image.imread(screenshot(url, tmp_path / "b.png", **shot))[..., :3]
         changed = np.abs(a - b).max(axis=2) > 0.1
         assert changed.mean() > 0.01, changed.mean()  # the arm rose: a visibly different picture
         assert _viridis_bar_pixels(b) > 12

@@ -18,7 +18,8 @@ from shoulder_drake.interop.vtk import PARTS, export_study_vtk, pose_frame, writ
 
 @pytest.fixture(scope="module")
 def study(anatomy):
-    return sd.elevation_study(anatomy, np.radians([0.0, 40.0]), ("sum-stress2", "min-max-stress"), disable="supraspinatus")
+    return sd.elevation_study(anatomy, np.radians([0.0, 40.0]), ("sum-stress2", "min-max-stress"),
+                              disable="supraspinatus")
 
 
 def _segments_of(mesh):
@@ -118,9 +119,10 @@ def test_cli_vtk_flags(tmp_path, capsys):
     assert np.linalg.norm(_force_N(c)) == pytest.approx(d["contact_force_N"], rel=0.02)
     m = meshio.read(tmp_path / "e" / "muscles.vtu")
     assert m.point_data["force_N"].max() > 0
-    assert main(["elevation", "--out", str(tmp_path / "s"), "--methods", "sum-stress2", "--elevations-deg", "0", "10", "10",
-                 "--vtk", str(tmp_path / "sv"), "--quiet"]) == 0
-    assert (tmp_path / "sv" / "sum-stress2.pvd").is_file() and (tmp_path / "sv" / "sum-stress2" / "muscles_001.vtu").is_file()
+    assert main(["elevation", "--out", str(tmp_path / "s"), "--methods", "sum-stress2", "--elevations-deg", "0", "10",
+                 "10", "--vtk", str(tmp_path / "sv"), "--quiet"]) == 0
+    sv = tmp_path / "sv"
+    assert (sv / "sum-stress2.pvd").is_file() and (sv / "sum-stress2" / "muscles_001.vtu").is_file()
     # A --vtk folder that cannot work is refused before any work (exit 2, one line).
     (tmp_path / "file").write_text("x")
     assert main(["paths", "--vtk", str(tmp_path / "file")]) == 2

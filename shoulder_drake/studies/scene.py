@@ -14,7 +14,8 @@ What is drawn (paths in the scene tree under ``/shoulder``):
 * context, not part of the model: ``thorax``, a translucent ellipsoid of
   adult proportions (semi-axes :data:`THORAX_SEMI_AXES_M`, after the
   thoracic dimensions of anthropometric tables) fitted through the table's
-  thoracic origins (pectoralis major, latissimus dorsi), and ``clavicle``, a
+  thoracic origins (pectoralis major, latissimus dorsi) and the scapula's
+  vertebral border, and ``clavicle``, a
   tube through the table's clavicular origins (DEL1, PEC1) from the
   acromion point nearest DEL1 to a sternoclavicular end 40 mm medial of
   PEC1 (:func:`context_geometry`);
@@ -70,6 +71,9 @@ DEFAULT_VIEW_ELEVATIONS_RAD = tuple(float(x) for x in np.radians(np.arange(0.0, 
 #: Thorax ellipsoid semi-axes (lateral, anteroposterior, vertical), m: an adult chest of
 #: ~300 mm breadth and ~200 mm depth, 440 mm from the sternal notch to the lower ribs.
 THORAX_SEMI_AXES_M = (0.15, 0.10, 0.22)
+#: The scapular plane lies about this far anterior of the coronal plane, deg (the thorax is turned
+#: by it about J's Z; 30-40 deg in the literature on scapular-plane elevation).
+SCAPULAR_PLANE_DEG = 35.0
 #: Meshcat's default vertical field of view, deg (three.js PerspectiveCamera of meshcat).
 CAMERA_FOV_DEG = 75.0
 #: Glenoid-face inset: scale and the slider's name.
@@ -227,26 +231,30 @@ class Context:
 
 
 def context_geometry(anatomy: Anatomy) -> Context:
-    """Thorax and clavicle for context (module docstring): fitted to the table's attachments."""
+    """Thorax and clavicle for context (module docstring): fitted to the table's attachments (and the
+    thorax to the scapula's vertebral border, which lies on the ribs)."""
     from scipy.optimize import least_squares
 
     by_id = {m.id: m for m in anatomy.muscles}
     thor = np.array([m.p_J_origin for m in anatomy.muscles if m.origin_body == "thorax"]).reshape(-1, 3)
+    # The scapula's vertebral border lies on the ribs: its most medial vertices join the fit.
+    sv = np.asarray(anatomy.scapula.vertices, float)
+    border = sv[np.argsort(sv[:, 0])[:12]]
+    thor = np.vstack([thor, border])
     semi = np.array(THORAX_SEMI_AXES_M)
 
     def axes(yaw: float) -> np.ndarray:  # the thorax turned about J's Z (the scapular plane is ~30 deg forward)
         c, s = np.cos(yaw), np.sin(yaw)
         return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
+    R = axes(np.radians(-SCAPULAR_PLANE_DEG))
+
     def res(x):
-        q = (thor - x[:3]) @ axes(x[3]) / semi
+        q = (thor - x) @ R / semi
         return np.linalg.norm(q, axis=1) - 1.0
 
-    x0 = np.r_[np.array([-0.17, 0.02, -0.12]), np.radians(-30.0)]
-    if len(thor) >= 4:
-        x = least_squares(res, x0, bounds=([-0.4, -0.2, -0.4, -1.2], [0.0, 0.2, 0.1, 0.6])).x
-    else:  # too few thoracic points: the medial default
-        x = x0
+    x0 = np.array([-0.17, 0.02, -0.12])
+    x = least_squares(res, x0, bounds=([-0.4, -0.2, -0.4], [0.0, 0.2, 0.1])).x if len(thor) >= 4 else x0
     pts = [p for p in (by_id.get("DEL1"), by_id.get("PEC1")) if p is not None]
     if len(pts) == 2:
         d1, p1 = pts[0].p_J_origin, pts[1].p_J_origin
@@ -256,7 +264,7 @@ def context_geometry(anatomy: Anatomy) -> Context:
         clav = np.array([ac, d1, p1, sc])
     else:
         clav = np.zeros((0, 3))
-    return Context(thorax_center_m=x[:3], thorax_axes=axes(x[3]), thorax_semi_axes_m=semi, clavicle_m=clav)
+    return Context(thorax_center_m=x, thorax_axes=R, thorax_semi_axes_m=semi, clavicle_m=clav)
 
 
 def ellipsoid_mesh(center, axes, semi, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
@@ -291,7 +299,7 @@ def camera_frame(scene: StudyScene, ctx: Context) -> tuple[np.ndarray, np.ndarra
     radius = float(np.linalg.norm(P - centre, axis=1).max())
     view = np.array([0.35, 1.0, 0.30])
     view /= np.linalg.norm(view)
-    dist = 1.3 * radius / np.tan(np.radians(CAMERA_FOV_DEG) / 2)
+    dist = 1.05 * radius / np.tan(np.radians(CAMERA_FOV_DEG) / 2)
     # Aim a little to the shoulder's lateral side, so the shoulder sits right of the legend (lower left).
     right = np.cross(-view, [0.0, 0.0, 1.0])
     target = centre - 0.25 * radius * right / np.linalg.norm(right)

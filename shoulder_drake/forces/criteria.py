@@ -7,7 +7,10 @@ sum F_i m_i + M_ext = 0.  Objectives (all scaled so the Hessian is O(1)):
 * ``sum-stress2``      sum (F_i / PCSA_i)^2
 * ``sum-activation2``  sum (F_i / Fmax_i)^2
 * ``min-max-stress``   min t subject to F_i / PCSA_i <= t (epigraph), with a
-  1e-6 sum (F/Fmax)^2 term that keeps OSQP's Hessian positive definite.
+  1e-6 sum (F/Fmax)^2 term that keeps OSQP's Hessian positive definite;
+  then, among the forces within that maximum stress, the least
+  sum (F/Fmax)^2 (a second QP): the LP's optimum is not unique, and the
+  pick among its optima jumped between neighbouring poses.
   OSQP is a first-order method and often stops at its iteration limit on
   this LP (measured: 2 of 4 worked loads unconstrained, all with the
   stability rows); when it does, the same LP is solved by HiGHS
@@ -93,8 +96,12 @@ def solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=N
                          **dict(sol.details))
 
 
-def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=None) -> ForceSolution:
+def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=None,
+              stress_cap_Pa: float | None = None) -> ForceSolution:
     """Solve one static-optimisation criterion.
+
+    ``stress_cap_Pa`` (internal) bounds every F_i / PCSA_i: the second,
+    tie-breaking stage of ``min-max-stress``.
 
     Parameters
     ----------
@@ -143,7 +150,7 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     box[:, :K] = np.eye(K)
     rows.append(box)
     lo.append(np.zeros(K))
-    hi.append(fmax / scale)
+    hi.append((fmax if stress_cap_Pa is None else np.minimum(fmax, stress_cap_Pa * pcsa)) / scale)
     stab = None
     if stability is not None:
         G, g0 = _stability_rows(problem, stability)
@@ -166,6 +173,8 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     A = sp.csc_matrix(np.vstack(rows))
     solver = osqp.OSQP()
     settings = dict(_SETTINGS, max_iter=4000) if method == "min-max-stress" else _SETTINGS
+    if stress_cap_Pa is not None:  # many bounds active at once: OSQP needs far more iterations there
+        settings = dict(_SETTINGS, max_iter=200000, eps_abs=1e-8, eps_rel=1e-8)
     solver.setup(P, q, A, np.concatenate(lo), np.concatenate(hi), **settings)
     res = solver.solve(raise_error=False)
     status_val = res.info.status_val
@@ -190,9 +199,24 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     else:
         status = "not_converged"
         F = np.clip(np.nan_to_num(x) * scale, 0.0, fmax)
+    extra = {}
+    if method == "min-max-stress" and status == "optimal":
+        # The min-max optimum fixes only the largest stress; the other forces are free within it, and the
+        # solver's pick among them jumped between neighbouring poses.  Tie-break: the least sum (F/Fmax)^2
+        # with every stress within the optimum (+0.1 %, or +1 % where OSQP cannot meet the tighter cap),
+        # a unique and continuous choice.
+        cap = float(np.max(np.where(en, F / pcsa, 0.0)))
+        for slack in (1e-3, 1e-2):
+            second = _solve_qp(problem, "sum-activation2", stability, stress_cap_Pa=cap * (1 + slack) + 1e-9)
+            if second.status == "solved":
+                F = second.forces_N
+                extra = dict(tie_break=f"least sum (F/Fmax)^2 within the min-max stress +{100 * slack:g} %")
+                break
+        else:
+            extra = dict(tie_break="none: the second stage did not solve")
     return make_solution(problem, method, status, F, stability, time.perf_counter() - t0,
                          solver=used, solver_status=res.info.status, iterations=int(res.info.iter),
-                         polish=int(res.info.status_polish))
+                         polish=int(res.info.status_polish), **extra)
 
 
 def balance_feasible(problem: ForceProblem) -> bool:

@@ -332,12 +332,29 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
         "articular": asdict(s.articular), "stability_compressions_N": [float(c) for c in compressions],
         "stability_table_extended": s.extend,
         "compression_beyond_table": bool(c_max > compressions[-1]),
+        "method_notes": _method_notes(s.methods, rows),
     }
     return ElevationStudy(ids=anatomy.muscle_ids, rows=tuple(rows), parameters=parameters,
                           stability_limits=tuple(tuple(float(x) for x in row.limits) for row in table),
                           moment_arms_m=np.array([p.moment_arms_m for p in sweep]), timings_s=timings,
                           paths=tuple(sweep), solutions=tuple(solutions), equilibria=tuple(equilibria),
                           fmax_N=tuple(float(f) for f in anatomy.fmax_N), contact_plant=cp)
+
+
+def _method_notes(methods, rows) -> dict[str, str]:
+    """What a reader of the table must know about the methods run (e.g. two criteria that coincide)."""
+    notes = {}
+    if "sum-stress2" in methods and "sum-activation2" in methods:
+        a = [r.forces_N for r in rows if r.method == "sum-stress2"]
+        b = [r.forces_N for r in rows if r.method == "sum-activation2"]
+        same = all(np.allclose(x, y, rtol=1e-6, atol=1e-6) for x, y in zip(a, b))
+        notes["sum-stress2 vs sum-activation2"] = (
+            "identical forces: every Fmax is 0.8 MPa x PCSA here, so F/PCSA and F/Fmax differ by a constant"
+            if same else "they differ: the muscle table gives segments their own Fmax")
+    if "sum-activation3" in methods:
+        notes["sum-activation3"] = ("sum (F/Fmax)^3 (Crowninshield & Brand 1981), SLSQP from the sum-activation2 "
+                                    "solution of the same constraints")
+    return notes
 
 
 def _deg(rad: float) -> float:

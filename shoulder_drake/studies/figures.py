@@ -48,8 +48,11 @@ EMG_REFS = {
 #: A group counts as "on" when its force exceeds this fraction of its summed Fmax.
 ON_FRACTION = 0.02
 
-BERGMANN = ("in vivo (instrumented implants): up to 238 % BW in straight-arm flexion/abduction,\n"
-            "still rising above 90 deg (Bergmann et al. 2011; reference collection)")
+BERGMANN = ("Bergmann et al. 2011, in vivo (instrumented implants): peak over patients, up to 238 % BW in\n"
+            "straight-arm flexion/abduction with hand weights in some trials, still rising above 90 deg")
+#: Why the in vivo peak is no like-for-like reference for the unloaded arm.
+BERGMANN_UNLOADED = ("not like-for-like: a peak over loaded trials; the arm here holds nothing "
+                     "(compare the --hand-load-N 20 run)")
 
 
 def _ref_text(rows: dict, ids, width: int = 62) -> str:
@@ -160,7 +163,7 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     axes[0, 0].legend(fontsize=7, loc="center left")
     fig.suptitle(f"Muscle forces through elevation (thesis Fig. 37). Bars: predicted on (> {100 * ON_FRACTION:g} % "
                  "of the group's Fmax) per method; dark bar: active in the EMG references (T6).\n"
-                 + _coincide_note(methods) + what_if, fontsize=9)
+                 + _coincide_note(study) + what_if, fontsize=9)
     save(fig, "fig37_muscle_forces.png")
 
     # Fig. 38: joint reaction in body weights, with the in vivo reference.
@@ -168,12 +171,15 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     for m in methods:
         rows = study.method_rows(m)
         ax.plot([r.elevation_deg for r in rows], [100 * r.joint_reaction_bw for r in rows], "-o", label=m)
-    ax.axhline(238, color="k", ls="--", lw=1)
-    ax.text(0.01, 238, BERGMANN, fontsize=7, va="bottom", transform=ax.get_yaxis_transform())
-    ax.set_ylim(0, 275)
+    loaded = float(study.parameters.get("hand_load_N", 0.0) or 0.0) > 0
+    ax.axhline(238, color="k" if loaded else "0.6", ls="--", lw=1)
+    ax.text(0.01, 238, BERGMANN + ("" if loaded else "\n" + BERGMANN_UNLOADED), fontsize=6.5, va="bottom",
+            color="k" if loaded else "0.35", transform=ax.get_yaxis_transform())
+    top = max([100 * r.joint_reaction_bw for r in study.rows if np.isfinite(r.joint_reaction_bw)], default=0.0)
+    ax.set_ylim(0, max(290.0, 1.1 * top))
     ax.set_xlabel("GH elevation (deg)")
     ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
-    ax.set_title("Glenohumeral joint reaction (thesis Fig. 38)" + what_if, fontsize=9)
+    ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8)
     ax.legend(fontsize=8, loc="lower right")
     save(fig, "fig38_joint_reaction.png")
 
@@ -217,9 +223,24 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     return paths
 
 
-def _coincide_note(methods) -> str:
-    if "sum-stress2" in methods and "sum-activation2" in methods:
-        return "sum-stress2 and sum-activation2 coincide: Fmax is proportional to PCSA, so F/PCSA and F/Fmax differ by a constant."
+def coincide(study: ElevationStudy) -> bool:
+    """True when the study ran sum-stress2 and sum-activation2 and they gave the same forces.
+
+    They do by construction while every Fmax is 0.8 MPa x PCSA (F/PCSA and
+    F/Fmax then differ by a constant); a table with its own ``fmax_N``
+    column separates them.
+    """
+    methods = {r.method for r in study.rows}
+    if not {"sum-stress2", "sum-activation2"} <= methods:
+        return False
+    a, b = study.method_rows("sum-stress2"), study.method_rows("sum-activation2")
+    return all(np.allclose(x.forces_N, y.forces_N, rtol=1e-6, atol=1e-6) for x, y in zip(a, b))
+
+
+def _coincide_note(study: ElevationStudy) -> str:
+    if coincide(study):
+        return ("sum-stress2 and sum-activation2 coincide (one curve under the other): Fmax is proportional to PCSA "
+                "here, so F/PCSA and F/Fmax differ by a constant.")
     return ""
 
 

@@ -46,7 +46,8 @@ def _polar(df, what_if: str, method: str, path, vmax: float) -> None:
     planes = sorted(set(np.round(poses[:, 0], 9)))
     elevs = sorted(set(np.round(poses[:, 1], 9)))
     fig, axes = plt.subplots(len(elevs), len(planes), subplot_kw={"projection": "polar"},
-                             figsize=(3.1 * len(planes), 3.0 * len(elevs)), squeeze=False)
+                             figsize=(3.4 * len(planes) + 1.5, 3.3 * len(elevs) + 0.8), squeeze=False)
+    fig.subplots_adjust(left=0.04, right=0.84, top=0.88, bottom=0.03, wspace=0.35, hspace=0.4)
     sc = None
     for i, e in enumerate(elevs):
         for j, p in enumerate(planes):
@@ -60,11 +61,12 @@ def _polar(df, what_if: str, method: str, path, vmax: float) -> None:
             ax.set_yticks([45, 90, 135])
             ax.set_yticklabels(["45", "90", "135"], fontsize=6)
             ax.set_xticks(np.radians([0, 90, 180, 270]))
-            ax.set_xticklabels(["lat", "ant", "med", "post"], fontsize=7)
+            ax.set_xticklabels(["L", "A", "M", "P"], fontsize=7)
             ax.set_title(f"plane {math.degrees(p):.0f}°, elevation {math.degrees(e):.0f}°", fontsize=8)
-    fig.suptitle(f"Hand-load capacity (N), {what_if.replace('_', ' ')}, {method}: direction azimuth in the thorax "
-                 f"(lateral/anterior/...), radius = angle from straight down (deg); ringed: ≥ max", fontsize=9)
-    fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.6, label="capacity, N")
+    fig.suptitle(f"Hand-load capacity (N), {what_if.replace('_', ' ')}, {method}\nload direction in the thorax: "
+                 "azimuth L lateral, A anterior, M medial, P posterior; radius = angle from straight down (deg); "
+                 f"ringed: feasible at the {vmax:g} N maximum", fontsize=9)
+    fig.colorbar(sc, cax=fig.add_axes([0.88, 0.25, 0.02, 0.5]), label="capacity, N")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -101,6 +103,14 @@ def _rom(weak, method: str, path, vmax: float) -> None:
     plt.close(fig)
 
 
+def _figures(df, weak, methods, out, vmax: float) -> None:
+    for w in WHAT_IFS:
+        for meth in methods:
+            _polar(df, w.name, meth, out / f"polar_{w.name}_{meth}.png", vmax)
+    for meth in methods:
+        _rom(weak, meth, out / f"rom_{meth}.png", vmax)
+
+
 def _edges(c: np.ndarray) -> np.ndarray:
     if len(c) == 1:
         return np.array([c[0] - 5, c[0] + 5])
@@ -118,7 +128,15 @@ def main(argv=None) -> None:
     ap.add_argument("--tol-N", type=float, default=1.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None, help="Dask address, 'local' (default) or 'serial'")
+    ap.add_argument("--replot", action="store_true", help="redraw the figures from the CSV in --out (no computing)")
     args = ap.parse_args(argv)
+    if args.replot:
+        import pandas as pd
+
+        df, weak = pd.read_csv(args.out / "stability_map.csv"), pd.read_csv(args.out / "stability_map_weakest.csv")
+        methods = tuple(df.method.unique())
+        _figures(df, weak, methods, args.out, args.max_load_N)
+        return
     _log.configure(0)  # progress bar and the dashboard link on stderr
     planes = [float(x) for x in args.planes_deg.split(",")]
     elevs = [float(x) for x in args.elevations_deg.split(",")]
@@ -134,12 +152,7 @@ def main(argv=None) -> None:
     df.to_csv(out / "stability_map.csv", index=False, float_format="%.6g")
     weak = m.weakest()
     weak.to_csv(out / "stability_map_weakest.csv", index=False, float_format="%.6g")
-    vmax = args.max_load_N
-    for w in WHAT_IFS:
-        for meth in methods:
-            _polar(df, w.name, meth, out / f"polar_{w.name}_{meth}.png", vmax)
-    for meth in methods:
-        _rom(weak, meth, out / f"rom_{meth}.png", vmax)
+    _figures(df, weak, methods, out, args.max_load_N)
     summary = {"parameters": m.parameters, "wall_s": wall, "workers": args.workers, "rows": len(df),
                "status_counts": df.groupby(["what_if", "method", "status"]).size().rename("n").reset_index()
                .to_dict(orient="records"),

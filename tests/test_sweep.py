@@ -59,6 +59,10 @@ def test_groups_share_pose_and_articular_variant():
         assert {c.what_if.articular for c in g.cases} == {g.articular}
     intact = [g for g in groups if g.articular == sd.ArticularParameters()]
     assert all(len(g.cases) == 2 * 3 * 2 for g in intact)  # intact + tear, 3 loads, 2 methods
+    chunked = group_tasks(sw, max_cases=5)  # 12 cases -> 5 + 5 + 2, 6 cases -> 5 + 1
+    assert len(chunked) == 6 * 3 + 6 * 2 and max(len(g.cases) for g in chunked) == 5
+    assert sorted(c.case_id for g in chunked for c in g.cases) == list(range(sw.n_cases))
+    assert [g.index for g in chunked] == list(range(len(chunked)))
 
 
 def test_key_follows_the_factors_not_the_name():

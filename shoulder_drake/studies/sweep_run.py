@@ -55,6 +55,8 @@ from .sweep_spec import AnatomySpec, LoadCase, WhatIf
 #: Cached per worker process (poses: the paths of 27 segments are ~100 kB each).
 PATHS_CACHE_SIZE = 512
 PLANTS_CACHE_SIZE = 16
+#: Most cases in one task (a pose's group is cut into chunks beyond this; see :func:`group_tasks`).
+MAX_TASK_CASES = 64
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -283,16 +285,24 @@ def run_group(task: GroupTask) -> GroupResult:
     return GroupResult(index=task.index, rows=tuple(rows), compute_s=time.perf_counter() - t0)
 
 
-def group_tasks(sweep) -> list[GroupTask]:
-    """The sweep's cases grouped by (anatomy, articular variant, pose), in order of their first case."""
+def group_tasks(sweep, max_cases: int = MAX_TASK_CASES) -> list[GroupTask]:
+    """The sweep's tasks: cases grouped by (anatomy, articular variant, pose), in order of their first case.
+
+    A group of more than ``max_cases`` cases (many loads at few poses) is cut
+    into chunks of at most that many, so a spec with few poses still keeps
+    every worker of a large cluster busy; a chunk that lands on a worker
+    which already holds the pose's paths reuses them.  Cases do not depend
+    on their grouping, so this changes no number.
+    """
     groups: dict[tuple, list] = {}
     for c in sweep.cases():
         k = (c.anatomy, c.what_if.articular, c.pose)
         groups.setdefault(k, []).append(CaseTask(case_id=c.case_id, what_if=c.what_if, load=c.load,
                                                  method=c.method, stability=c.stability))
-    return [GroupTask(index=i, anatomy=a, articular=art, pose=p, cases=tuple(cs),
+    chunks = [(k, tuple(cs[i:i + max_cases])) for k, cs in groups.items() for i in range(0, len(cs), max_cases)]
+    return [GroupTask(index=i, anatomy=a, articular=art, pose=p, cases=cs,
                       stability_margin=float(sweep.stability_margin), body_mass_kg=float(sweep.body_mass_kg))
-            for i, ((a, art, p), cs) in enumerate(groups.items())]
+            for i, ((a, art, p), cs) in enumerate(chunks)]
 
 
 __all__ = ["GroupTask", "CaseTask", "GroupResult", "run_group", "group_tasks", "case_forces", "row_columns",

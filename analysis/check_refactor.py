@@ -2,9 +2,11 @@
 
 Runs the README's main job (``shoulder-drake elevation``, 0-80 deg in 10 deg
 steps, all methods) -- or reads a CSV it wrote (``--csv``) -- and compares it
-column by column, every column except ``time_*``, with the CSV kept in
-``tests/data/`` (written by the main job at commit 222b331, before the
-issue-10 refactor).  Numeric cells must agree to ``--rtol`` (default 1e-9,
+column by column, every column except ``time_*`` and the version, with the
+CSV kept in ``tests/data/`` (first written at commit 222b331, before the
+issue-10 refactor; rewritten by issue 13, whose force-stage changes moved
+ASFE's and min-max-stress's numbers and added sum-activation3: see
+``REFERENCE_NOTE``).  Numeric cells must agree to ``--rtol`` (default 1e-9,
 i.e. to the printed digits); text cells exactly.  Columns added since
 (e.g. the version and anatomy id) are reported, not compared.
 
@@ -25,8 +27,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The reference CSV and the commit that wrote it.
-REFERENCE = ROOT / "tests" / "data" / "main_job_222b331.csv"
-REFERENCE_COMMIT = "222b331"
+REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
+REFERENCE_COMMIT = "issue13"
+#: Why the reference was last rewritten.
+REFERENCE_NOTE = ("issue 13: ASFE's graded roles, stall rule, completion and refined supplement; min-max-stress's "
+                  "tie-break; sum-activation3 added (54 rows: 6 methods x 9 poses). The other QP rows are as at 222b331.")
 
 
 def read_table(path: Path) -> list[dict[str, str]]:
@@ -61,7 +66,7 @@ def compare(new: list[dict[str, str]], ref: list[dict[str, str]], rtol: float = 
     problems: list[str] = []
     if len(new) != len(ref):
         return [f"{len(new)} rows, reference has {len(ref)}"]
-    cols = [c for c in ref[0] if not c.startswith("time_")]
+    cols = [c for c in ref[0] if not c.startswith("time_") and c != "shoulder_drake_version"]
     missing = [c for c in cols if c not in new[0]]
     if missing:
         problems.append(f"columns missing: {missing}")

@@ -55,7 +55,13 @@ def test_closed_form_min_max_stress():
     s = solve_qp(planar(R2, A2, MOM), "min-max-stress")
     expected = A2 * MOM / (R2 @ A2)  # equal stress
     assert s.status == "solved"
-    assert np.allclose(s.forces_N, expected, rtol=1e-5)
+    # The tie-breaking stage may use 0.1 % of stress above the optimum (criteria docstring).
+    assert np.max(s.forces_N / A2) <= (MOM / (R2 @ A2)) * (1 + 1e-3 + 1e-9)
+    assert np.allclose(s.forces_N, expected, rtol=1e-2) and s.relative_residual() <= 1e-6
+    # ... and spends it on the least sum (F/Fmax)^2, which the exact equal-stress forces do not minimise.
+    fmax = 0.8e6 * A2
+    assert np.sum((s.forces_N / fmax) ** 2) <= np.sum((expected / fmax) ** 2)
+    assert s.detail("tie_break").startswith("least sum")
 
 
 def test_antagonist_is_silent_in_least_squares():

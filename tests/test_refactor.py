@@ -1,9 +1,11 @@
 """The main job's numbers are unchanged by refactors (issue 10).
 
 Runs the README's main job (``shoulder-drake elevation``) and compares its
-CSV, every column except ``time_*``, with ``tests/data/main_job_222b331.csv``,
-written by the main job at commit 222b331 (before the issue-10 refactor), via
-``analysis/check_refactor.py``.  When a change moves the numbers on purpose
+CSV, every column except ``time_*`` and the version, with
+``tests/data/main_job_issue13.csv`` via ``analysis/check_refactor.py`` (first
+written at 222b331 before the issue-10 refactor, rewritten by issue 13's
+force-stage changes; its sum-force2 / sum-stress2 / sum-activation2 rows are
+checked against the 222b331 table too, which those changes did not touch).  When a change moves the numbers on purpose
 (new anatomy or paths), regenerate the reference
 (``python analysis/check_refactor.py --write-reference``) and name the new
 commit here and in ``check_refactor.REFERENCE_COMMIT``.
@@ -28,13 +30,17 @@ def _checker():
 
 def test_main_job_matches_the_pre_refactor_csv(tmp_path):
     chk = _checker()
-    assert chk.REFERENCE_COMMIT == "222b331" and chk.REFERENCE.name == "main_job_222b331.csv"
+    assert chk.REFERENCE_COMMIT == "issue13" and chk.REFERENCE.name == "main_job_issue13.csv"
     out = tmp_path / "D"
     subprocess.run([sys.executable, "-m", "shoulder_drake.cli", "elevation", "--out", str(out), "--quiet"],
                    check=True, timeout=900)
     new, ref = chk.read_table(out / "elevation.csv"), chk.read_table(chk.REFERENCE)
-    assert len(new) == len(ref) == 45
+    assert len(new) == len(ref) == 9 * 6
     assert chk.compare(new, ref) == []
+    # The QPs issue 13 left alone still give the pre-refactor numbers.
+    old = chk.read_table(ROOT / "tests" / "data" / "main_job_222b331.csv")
+    keep = ("sum-force2", "sum-stress2", "sum-activation2")
+    assert chk.compare([r for r in new if r["method"] in keep], [r for r in old if r["method"] in keep]) == []
 
 
 def test_the_comparison_can_fail():

@@ -174,6 +174,7 @@ def test_two_runs_into_one_folder_do_not_mix(sweep, tmp_path):
             run_sweep(sweep, out, scheduler="serial")
 
 
+@pytest.mark.slow  # ~20 s idle; the README's stability-map example exercises the same path in the default run
 def test_stability_map_brackets_the_capacity(anatomy):
     """Each capacity is feasible and the first infeasible magnitude probed is not (tol 4 N); a torn
     supraspinatus never holds more than the intact cuff (its feasible forces are a subset)."""

@@ -72,12 +72,6 @@ LOAD_KINDS = ("arm_weight", "hand", "torque", "named")
 STABILITY_CHOICES = ("ratio", "none")
 
 
-def _named_cases() -> tuple[str, ...]:
-    from ..forces.cases import THESIS_CASES
-
-    return tuple(THESIS_CASES)
-
-
 @dataclass(frozen=True, kw_only=True)
 class AnatomySpec:
     """How to load one anatomy (the packaged one by default); workers load it themselves from this recipe."""

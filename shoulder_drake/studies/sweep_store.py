@@ -80,7 +80,8 @@ def prepare(out: Path, sweep) -> None:
         try:
             old = json.loads(m.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
-            raise InputError(f"--out {str(out)!r} holds an unreadable {MANIFEST} ({exc}); use another folder.") from None
+            raise InputError(f"--out {str(out)!r} holds an unreadable {MANIFEST} ({exc}); "
+                             "use another folder.") from None
         if old.get("spec_key") != mine["spec_key"]:
             raise InputError(f"--out {str(out)!r} holds the results of another sweep (spec key {old.get('spec_key')}, "
                              f"this one {mine['spec_key']}); use another folder to keep both.")

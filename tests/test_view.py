@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 import urllib.request
 
 import numpy as np
@@ -60,19 +59,27 @@ def test_view_page_renders_in_headless_chromium(tmp_path):
                              "--elevations-deg", "40", "50", "10", "--method", "sum-stress2", "--port", "0",
                              "--duration", "300"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        url, deadline, log = None, time.time() + 240, []
-        while url is None and time.time() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
+    import threading
+
+    log: list[str] = []
+    seen = threading.Event()
+
+    def drain():  # read all the child's output (a full pipe would block it), note the page URL
+        for line in proc.stdout:
             log.append(line)
             if line.startswith("view: "):
-                url = line.split(" ", 1)[1].strip()
-        assert url and url.startswith("http://localhost:"), "".join(log)
+                seen.set()
+
+    threading.Thread(target=drain, daemon=True).start()
+    try:
+        seen.wait(240)
+        url = next((ln.split(" ", 1)[1].strip() for ln in log if ln.startswith("view: ")), None)
+        assert url and url.startswith("http://127.0.0.1:"), "".join(log)
         html = urllib.request.urlopen(url, timeout=30).read().decode()
         assert "<iframe" in html and "F / Fmax" in html
+        assert proc.poll() is None, "".join(log)
         png = screenshot(url, tmp_path / "view.png", width=800, height=600, chromium=exe, timeout_s=400)
+        assert proc.poll() is None, "".join(log)  # still serving after a browser connected
         import matplotlib.image
 
         img = matplotlib.image.imread(png)[..., :3]
@@ -115,9 +122,9 @@ def test_slider_moves_the_study_and_the_legend_is_on_the_page(anatomy, tmp_path)
         html = urllib.request.urlopen(url, timeout=30).read().decode()
         for text in ("muscle force F / Fmax", "contact pressure (MPa)", "supraspinatus", "deltoid", SLIDER):
             assert text in html, text
-        # The pressure scale adapts to the study: never below its peak, at most 25 % above it.
+        # The pressure scale adapts to the study: never below its peak, at most a third above it.
         peak = max(float(s.pressure_Pa.max()) for st in scene.states for s in st.surfaces)
-        assert peak <= view.pressure_scale_Pa <= 1.25 * peak == pytest.approx(1.25 * peak)
+        assert peak <= view.pressure_scale_Pa <= 4 / 3 * peak
         assert f"0-{view.pressure_scale_Pa * 1e-6:g}" in html and pressure_scale_Pa(scene) == view.pressure_scale_Pa
         state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
         assert state["elevation_deg"] == 30.0

@@ -160,13 +160,13 @@ def solve_pose(anatomy: Anatomy, elevation_rad: float, method: str = "asfe", **k
 
 def pressure_scale_Pa(scene: StudyScene) -> float:
     """Top of the pressure colour scale: the study's largest contact pressure, rounded up to a round number
-    (1, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 x 10^k Pa: at most 25 % above the peak, so the peak is never clipped)."""
+    (1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 x 10^k Pa: never below the peak, at most a third above it)."""
     peak = max((float(np.max(s.pressure_Pa)) for st in scene.states for s in st.surfaces if len(s.pressure_Pa)),
                default=0.0)
     if peak <= 0:
         return PRESSURE_SCALE_PA
     e = 10.0 ** np.floor(np.log10(peak))
-    return float(next(m * e for m in (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0) if m * e >= peak))
+    return float(next(m * e for m in (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0) if m * e >= peak))
 
 
 # -- geometry -----------------------------------------------------------------------------

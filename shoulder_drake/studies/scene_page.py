@@ -131,7 +131,9 @@ class LegendPage:
         self._server.daemon_threads = True
         self._thread = threading.Thread(target=self._server.serve_forever, name="sd-view-page", daemon=True)
         self._thread.start()
-        self.url = f"http://localhost:{self._server.server_address[1]}/"
+        # 127.0.0.1, not "localhost": the server listens on IPv4 only, and a browser that tries ::1
+        # first can stall on it (headless Chromium then never renders the page).
+        self.url = f"http://127.0.0.1:{self._server.server_address[1]}/"
 
     def set_state(self, state: dict) -> None:
         self._state = dumps(state).encode("utf-8") if state else b"{}"

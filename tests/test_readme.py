@@ -5,8 +5,8 @@ order, whoever added it.
 
 * ``python`` blocks run verbatim, in order, in one namespace (as a reader
   would paste them into one session: later blocks use ``a``, ``paths``, ...
-  from earlier ones), in a temporary working folder (snippets that write
-  ``results`` write there).
+  from earlier ones), in a fresh interpreter in a temporary working folder
+  (snippets that write ``results`` write there).
 * A block preceded by an HTML comment ``<!-- readme-test: skip: REASON -->``
   is reported as skipped with that reason (for instance a snippet that needs
   a model file that is not part of the repository).
@@ -83,30 +83,47 @@ def test_the_extractor_finds_every_block():
     assert sum(x["lang"] == "python" for x in BLOCKS) >= 5  # the README's own examples are found
 
 
-@pytest.fixture(scope="module")
-def session(tmp_path_factory):
-    """One namespace and one temporary working folder for all the python blocks, in order."""
-    folder = tmp_path_factory.mktemp("readme")
-    old = os.getcwd()
-    os.chdir(folder)
-    ns: dict = {"__name__": "__readme__"}
-    try:
-        yield ns
-    finally:
-        os.chdir(old)
-        view = ns.get("view")
-        if hasattr(view, "close"):
-            view.close()
+RUNNER = """
+import json, sys, traceback
+blocks = json.load(open(sys.argv[1], encoding="utf-8"))
+ns = {"__name__": "__readme__"}
+for b in blocks:
+    code = compile(b["code"], "README.md:%d (%s)" % (b["line"], b["heading"]), "exec")
+    exec(code, ns)
+    print("ok README.md:%d" % b["line"], flush=True)
+view = ns.get("view")
+if hasattr(view, "close"):
+    view.close()
+"""
 
 
-@pytest.mark.parametrize("block", PARAMS)
-def test_readme_block_runs(block, session, capsys):
+def test_readme_python_blocks_run_verbatim(tmp_path):
+    """All ``python`` blocks, in order, in one namespace, in a fresh interpreter in a temporary folder.
+
+    A fresh process: no threads of other tests (Meshcat servers) in it when a block starts a
+    process pool, and no state shared with the test session.
+    """
+    import json
+    import subprocess
+    import sys
+
+    blocks = [b for b in BLOCKS if b["lang"] == "python" and not b["skip"]]
+    assert blocks
+    (tmp_path / "blocks.json").write_text(json.dumps(blocks), encoding="utf-8")
+    (tmp_path / "runner.py").write_text(RUNNER, encoding="utf-8")
+    env = dict(os.environ, PYTHONUTF8="1")
+    res = subprocess.run([sys.executable, "runner.py", "blocks.json"], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=1500, env=env)
+    done = [ln for ln in res.stdout.splitlines() if ln.startswith("ok README.md:")]
+    assert res.returncode == 0, f"ran {done}; failed:\n{res.stderr[-3000:]}"
+    assert len(done) == len(blocks)
+
+
+@pytest.mark.parametrize("block", [p for p in PARAMS if p.values[0]["lang"] != "python" or p.values[0]["skip"]])
+def test_readme_block_not_run_as_python(block, capsys):
+    """Blocks not run above: reported as skipped with their reason, or run if a cheap plain command."""
     if block["skip"]:
         pytest.skip(f"README line {block['line']}: {block['skip']}")
-    if block["lang"] == "python":
-        code = compile(block["code"], f"README.md:{block['line']} ({block['heading']})", "exec")
-        exec(code, session)  # noqa: S102 - the README's own code, run as printed
-        return
     if block["lang"] in ("bash", "sh", "console"):
         argvs = _runnable_bash(block["code"])
         if argvs is None:

@@ -129,16 +129,21 @@ def test_slider_moves_the_study_and_the_legend_is_on_the_page(anatomy, tmp_path)
         state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
         assert state["elevation_deg"] == 30.0
         shot = dict(width=900, height=700, chromium=exe, timeout_s=400)  # generous: 2 shared cores
-        a = matplotlib.image.imread(screenshot(url, tmp_path / "a.png", **shot))[..., :3]
-        assert _viridis_bar_pixels(a) > 12  # the legend's colour bar is on the picture
+        # The picture of the scene itself, before and after the slider moves.  (Chromium's virtual time
+        # can run out before an iframe's websocket has delivered the scene, so the scene is shot on
+        # Meshcat's own page; test_view_page_renders_in_headless_chromium shoots the framed page.)
+        a = matplotlib.image.imread(screenshot(view.meshcat.web_url(), tmp_path / "a.png", **shot))[..., :3]
         assert not view.poll()  # the slider has not moved: nothing redrawn
         view.meshcat.SetSliderValue(SLIDER, 90.0)  # move the slider, as a user would in the Controls panel
         assert view.poll() and view.index == 1
         state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
         assert state["elevation_deg"] == 90.0
-        b = matplotlib.image.imread(screenshot(url, tmp_path / "b.png", **shot))[..., :3]
+        b = matplotlib.image.imread(screenshot(view.meshcat.web_url(), tmp_path / "b.png", **shot))[..., :3]
         changed = np.abs(a - b).max(axis=2) > 0.1
         assert changed.mean() > 0.01, changed.mean()  # the arm rose: a visibly different picture
-        assert _viridis_bar_pixels(b) > 12
+        orange = (b[..., 0] > 0.8) & (b[..., 1] < 0.7) & (b[..., 2] < 0.35)
+        assert orange.sum() > 100  # and it is the scene, with its active muscles
+        legend = matplotlib.image.imread(screenshot(url, tmp_path / "legend.png", **shot))[..., :3]
+        assert _viridis_bar_pixels(legend) > 12  # the legend's colour bar is on the page's picture
     finally:
         view.close()

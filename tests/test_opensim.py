@@ -11,6 +11,7 @@ import shoulder_drake as sd
 from shoulder_drake.errors import InputError, RegistrationError
 
 osim = pytest.importorskip("opensim")
+osim.Logger.removeFileSink()  # OpenSim would log into ./opensim.log (the package does the same on import)
 
 from shoulder_drake.interop.opensim import AXES, POSE_COLUMNS, anatomy_from_osim, export_opensim, read_sto  # noqa: E402
 

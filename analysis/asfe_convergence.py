@@ -10,7 +10,9 @@ model's stability limits enforced as in the main job):
 
 Writes into ``--out`` (default ``analysis/figures/asfe_convergence``):
 ``asfe_convergence.csv`` (one row per case: force status, stable, joint
-reaction, stability ratio and limit, cuff supplement, completion share) and
+reaction, stability ratio and limit, cuff supplement, completion share and,
+where the solution is balanced but unstable, whether any stable balanced
+set exists: sum-activation2 under the same limits) and
 ``asfe_convergence_summary.json`` (counts per status, per part of the
 grid); prints the counts.  ``--methods`` adds other methods for comparison.
 The force problems are the main job's (same paths, socket and limits); no
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
               for muscle in muscles for h in HAND_LOADS_N]
     cols = ["part", "case", "disabled", "hand_load_N", "method", "elevation_deg", "force_status", "stable",
             "joint_reaction_N", "stability_ratio", "stability_limit", "rc_supplement_fraction",
-            "completion_fraction", "stop_reason"]
+            "completion_fraction", "stable_solution_exists", "stop_reason"]
     counts: dict = {}
     bar = Bar(total=len(cases) * len(poses) * len(methods), desc="grid")
     with open(out / "asfe_convergence.csv", "w", newline="") as fh:
@@ -78,14 +80,21 @@ def main(argv=None) -> int:
                 for m in methods:
                     s = solve_forces(prob, m, crit)
                     bar.advance()
+                    # Where the method ends balanced but unstable: does any stable balanced set exist?
+                    # (sum-activation2 under the same limits; its infeasibility is OSQP's certificate.)
+                    exists = ""
+                    if s.status == "solved" and not s.stable:
+                        exists = str(solve_forces(prob, "sum-activation2", crit).stable)
                     w.writerow([part, case, dis, f"{h:g}", m, f"{math.degrees(pose.elevation):g}", s.status,
                                 s.stable, f"{s.joint_reaction_N:.1f}", f"{s.stability_ratio:.4f}",
                                 f"{s.stability_limit:.4f}", f"{s.rotator_cuff_supplement_fraction:.4f}",
-                                f"{s.detail('completion_fraction', 0.0):.4f}", s.detail("stop_reason", "")])
+                                f"{s.detail('completion_fraction', 0.0):.4f}", exists, s.detail("stop_reason", "")])
                     c = counts.setdefault((part, m), Counter())
                     c[s.status] += 1
                     c["stable" if s.stable else ("unstable" if s.status == "solved" else "-")] += 1
                     c["completed"] += s.detail("completion_fraction", 0.0) > 0
+                    if exists:
+                        c["unstable, a stable set exists" if exists == "True" else "unstable, no stable set"] += 1
     bar.close()
     summary = {"grid": {"elevations_deg": [float(math.degrees(e)) for e in el], "worked_cases": list(THESIS_CASES),
                         "disabled_one_at_a_time": muscles, "hand_loads_N": list(HAND_LOADS_N)},

@@ -130,3 +130,12 @@ def test_write_accepts_str_and_pathlike(one_pose, tmp_path, kind):
         assert float(row["peak_pressure_MPa"]) == pytest.approx(r.peak_pressure_MPa, rel=1e-5)
         assert float(row["contact_area_mm2"]) == pytest.approx(r.contact_area_m2 * 1e6, rel=1e-5)
         assert row["force_status"] == "solved"
+
+
+def test_wrapping_takes_muscle_names_and_a_single_pose(anatomy):
+    pose = sd.Pose.from_degrees(0, 30, 0)
+    assert sd.wrap(anatomy, pose, muscles="supraspinatus").ids == ("SSP1", "SSP2")
+    one = sd.wrap_many(anatomy, pose, muscles="SSP1,teres minor")
+    assert len(one) == 1 and one[0].ids == ("SSP1", "TMIN1", "TMIN2")
+    with pytest.raises(sd.InputError, match="unknown muscle id 'nope'"):
+        sd.wrap(anatomy, pose, muscles="nope")

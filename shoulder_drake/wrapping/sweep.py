@@ -85,7 +85,7 @@ def wrap(anatomy: Anatomy, pose: Pose, muscles: Iterable[str] | str | None = Non
     ----------
     anatomy : Anatomy
     pose : Pose
-    muscles : iterable of str or comma-separated str, optional
+    muscles : iterable of str or comma-separated str, optional (segment ids, muscle or group names)
         Segment ids (default all, in table order).
     options : WrapOptions, optional
 
@@ -145,10 +145,10 @@ def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | 
     Parameters
     ----------
     anatomy : Anatomy
-    poses : sequence of Pose
+    poses : sequence of Pose, or one Pose
         Neighbouring poses should be close (a sweep); far jumps fall back
         to continuation.
-    muscles : iterable of str or comma-separated str, optional
+    muscles : iterable of str or comma-separated str, optional (segment ids, muscle or group names)
         Segment ids (default all, in table order).
     options : WrapOptions, optional
     processes : int
@@ -162,7 +162,7 @@ def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | 
     -------
     list of MusclePaths, one per pose, in order.
     """
-    poses = list(poses)
+    poses = [poses] if isinstance(poses, Pose) else list(poses)  # one pose is a sweep of one
     for i, p in enumerate(poses):
         if not isinstance(p, Pose):
             raise InputError(f"poses[{i}] must be a shoulder_drake.Pose, given {type(p).__name__}.")

@@ -149,10 +149,12 @@ class Wrapper:
         """
         if muscles is None:
             return list(range(len(self.ids)))
-        chosen = id_list("muscles", muscles)
-        for m in chosen:
-            if m not in self.ids:
-                raise InputError(f"unknown muscle id {m!r}; known ids are {list(self.ids)}.")
+        from .._muscle_names import expand_muscle_names
+
+        if not id_list("muscles", muscles):
+            raise InputError(f"muscles must name at least one segment, given an empty selection ({muscles!r}).")
+        # Segment ids, muscle names ("supraspinatus") or group names, as everywhere a user names muscles.
+        chosen = expand_muscle_names("muscles", muscles, self.anatomy.muscles)
         if not chosen:
             raise InputError(f"muscles must name at least one segment, given an empty selection ({muscles!r}).")
         return [self.ids.index(m) for m in chosen]

@@ -78,12 +78,13 @@ def write_csv(path: Path, rows, columns) -> Path:
     return path
 
 
-def write_table(path: Path, edit=None) -> Path:
-    """A copy of the packaged muscle table at ``path``, after ``edit({id: row})`` changed its rows in place."""
+def write_table(path: Path, edit=None, columns=None) -> Path:
+    """A copy of the packaged muscle table at ``path``, after ``edit({id: row})`` changed its rows in place
+    (``columns``: the columns to write, default the packaged ones)."""
     rows, cols = default_table()
     if edit is not None:
         edit({r["id"]: r for r in rows})
-    return write_csv(path, rows, cols)
+    return write_csv(path, rows, columns or cols)
 
 
 @pytest.fixture

@@ -127,13 +127,15 @@ def test_refined_supplement_sits_on_the_limit(anatomy, sweep):
 
 
 def test_table_fmax_lets_stress_and_activation_differ(tmp_path, anatomy):
-    from conftest import write_table
+    from conftest import default_table, write_table
 
     def edit(rows):
-        rows["DEL3"]["fmax_N"] = "600"  # a stronger segment than 0.8 MPa x PCSA
-        rows["SSP1"]["fmax_N"] = ""  # empty: the thesis's rule
+        for r in rows.values():
+            r["fmax_given_N"] = ""  # empty: the thesis's rule
+        rows["DEL3"]["fmax_given_N"] = "600"  # a stronger segment than 0.8 MPa x PCSA
 
-    a = sd.load_anatomy(muscle_table=write_table(tmp_path / "t.csv", edit))
+    rows, cols = default_table()
+    a = sd.load_anatomy(muscle_table=write_table(tmp_path / "t.csv", edit, cols + ["fmax_given_N"]))
     assert a.muscle("DEL3").fmax_N == 600.0 and a.muscle("SSP1").fmax_N == anatomy.muscle("SSP1").fmax_N
     paths = sd.wrap(a, sd.Pose.from_degrees(0, 60, 0))
     prob = ForceProblem.from_paths(a, paths, arm_weight(paths.pose))
@@ -141,5 +143,6 @@ def test_table_fmax_lets_stress_and_activation_differ(tmp_path, anatomy):
     assert s_stress.status == s_act.status == "solved"
     i = prob.ids.index("DEL3")
     assert s_act.forces_N[i] > s_stress.forces_N[i] + 1.0  # activation spares the stronger segment less
-    with pytest.raises(sd.InputError, match="fmax_N"):
-        sd.load_anatomy(muscle_table=write_table(tmp_path / "bad.csv", lambda r: r["DEL3"].update(fmax_N="-1")))
+    with pytest.raises(sd.InputError, match="fmax_given_N"):
+        sd.load_anatomy(muscle_table=write_table(tmp_path / "bad.csv", lambda r: r["DEL3"].update(fmax_given_N="-1"),
+                                                 cols + ["fmax_given_N"]))

@@ -28,6 +28,9 @@ from ..errors import InputError
 #: Specific tension used by the thesis (Fmax = k * PCSA), N/m^2 (0.8 N/mm^2).
 SPECIFIC_TENSION_PA = 0.8e6
 
+#: Optional column: a segment's own Fmax, N (empty or missing: SPECIFIC_TENSION_PA x PCSA).
+FMAX_COLUMN = "fmax_given_N"
+
 #: Columns a muscle table must have (the schema of the default CSV).
 REQUIRED_COLUMNS = (
     "id", "name", "muscle", "group", "pcsa_mm2", "insertion_body", "origin_body",
@@ -80,7 +83,7 @@ class MuscleSegment:
     id, name, muscle, group : str
         ``group`` is ``rotator_cuff``, ``deltoid`` or ``other``.
     pcsa_m2 : float, m^2
-    fmax_N : float, N; the table's ``fmax_N`` column where given, else ``SPECIFIC_TENSION_PA * pcsa_m2``.
+    fmax_N : float, N; the table's ``fmax_given_N`` column where given, else ``SPECIFIC_TENSION_PA * pcsa_m2``.
     insertion_body, origin_body : str
         One of :data:`BODIES`.
     p_H_insertion : (3,) float, m
@@ -228,10 +231,13 @@ def _parse_row(r: dict, line: str, seen: set[str]) -> MuscleRow:
     if pcsa <= 0:
         raise InputError(f"{where}: column pcsa_mm2 must be positive (mm^2), given {r.get('pcsa_mm2')!r}.")
     fmax = None
-    if (r.get("fmax_N") or "").strip():  # optional: a table may give each segment its own Fmax
-        fmax = num("fmax_N")
+    # Optional: a table may give a segment its own Fmax.  (The default table's ``fmax_N`` column is the
+    # derived 0.8 MPa x PCSA, for reading; it is ignored, so a table that only changes PCSA still scales Fmax.)
+    if (r.get(FMAX_COLUMN) or "").strip():
+        fmax = num(FMAX_COLUMN)
         if fmax <= 0:
-            raise InputError(f"{where}: column fmax_N must be positive (N) or empty, given {r.get('fmax_N')!r}.")
+            raise InputError(f"{where}: column {FMAX_COLUMN} must be positive (N) or empty, "
+                             f"given {r.get(FMAX_COLUMN)!r}.")
     group = cell("group")
     if group not in GROUPS:
         raise InputError(f"{where}: column group must be one of {list(GROUPS)}, given {group!r}.")
@@ -262,5 +268,5 @@ def _parse_row(r: dict, line: str, seen: set[str]) -> MuscleRow:
 
 __all__ = [
     "MuscleRow", "MuscleSegment", "read_muscle_table", "default_muscle_table_path",
-    "SPECIFIC_TENSION_PA", "REQUIRED_COLUMNS", "BODIES", "COORDINATE_BOUND", "MIN_ATTACHMENT_SEPARATION",
+    "SPECIFIC_TENSION_PA", "FMAX_COLUMN", "REQUIRED_COLUMNS", "BODIES", "COORDINATE_BOUND", "MIN_ATTACHMENT_SEPARATION",
 ]

@@ -227,7 +227,7 @@ def coincide(study: ElevationStudy) -> bool:
     """True when the study ran sum-stress2 and sum-activation2 and they gave the same forces.
 
     They do by construction while every Fmax is 0.8 MPa x PCSA (F/PCSA and
-    F/Fmax then differ by a constant); a table with its own ``fmax_N``
+    F/Fmax then differ by a constant); a table with its own ``fmax_given_N``
     column separates them.
     """
     methods = {r.method for r in study.rows}

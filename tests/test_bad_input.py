@@ -245,7 +245,7 @@ def test_damaged_compiled_kernel_cache_is_rebuilt(tmp_path):
     """A truncated numba cache index (UnpicklingError) and garbage code (EOFError) are rebuilt with a warning."""
     code = ("import numpy as np; from shoulder_drake.forces._asfe_kernel import run_one_checked as f; "
             "print(f(np.ones((2, 3)), np.ones(2), np.ones(2, bool), np.ones(2), np.zeros(3), np.zeros(2), "
-            "0.5, 0.05, 1e-3, 10, 5, 0.9)[1])")
+            "0.5, 0.05, 1e-3, 10, 5, 0.05, 0.9, 1e-3, 0.2, 0.1)[1])")
     import os
     import subprocess
     import sys

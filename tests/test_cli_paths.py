@@ -21,7 +21,7 @@ def test_text_outputs_name_their_numbers(capsys):
     assert "SSP1" in out and "DEL3" in out and "moment arms in mm" in out
     assert main(["forces", "--method", "sum-force2", "--elevation-deg", "30"]) == 0
     out = capsys.readouterr().out
-    assert "status optimal" in out and "joint reaction" in out and "cuff supplement" in out
+    assert "status solved" in out and "joint reaction" in out and "cuff supplement" in out
 
 
 def test_force_at_a_point_equals_the_same_torque(capsys):

@@ -193,7 +193,7 @@ def _elevations(args: argparse.Namespace) -> np.ndarray:
     from .studies import MAX_ELEVATION_RAD, MAX_POSES
 
     lo, hi, step = args.elevations_deg
-    top = math.degrees(MAX_ELEVATION_RAD)
+    top = round(math.degrees(MAX_ELEVATION_RAD), 9)  # 120, not 119.99999999999999
     if not (all(math.isfinite(v) for v in (lo, hi, step)) and step > 0 and 0 <= lo <= hi <= top):
         raise InputError(f"--elevations-deg needs 0 <= FROM <= TO <= {top:g} and STEP > 0 (deg), "
                          f"given {lo:g} {hi:g} {step:g}.")

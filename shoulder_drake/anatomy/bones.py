@@ -19,7 +19,9 @@ inside them carry region labels (``face_region``) for display and tests.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
+import weakref
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -195,6 +197,22 @@ def _stl_problem(p: Path) -> str:
     return ""
 
 
+#: Bones that built an AABB tree; their trees are dropped at exit (see :func:`_drop_trees`).
+_TREE_OWNERS: "weakref.WeakSet" = weakref.WeakSet()
+
+
+@atexit.register
+def _drop_trees() -> None:
+    """Free the libigl AABB trees before interpreter teardown.
+
+    nanobind reports every libigl object still alive when its module is torn
+    down ("nanobind: leaked 2 instances!") on stderr, which broke the CLI's
+    promise that ``--quiet`` prints nothing but errors.
+    """
+    for bone in list(_TREE_OWNERS):
+        bone.__dict__.pop("_aabb", None)
+
+
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class BoneMesh:
     """A bone in its body frame, raw and refined, with wrapping regions.
@@ -291,6 +309,7 @@ class BoneMesh:
         # Built once per bone (~30 ms); makes each distance query ~1 ms.
         tree = igl.AABB()
         tree.init(self.refined_vertices, self.refined_faces)
+        _TREE_OWNERS.add(self)
         return tree
 
     def contains(self, points: np.ndarray, *, wrapping_only: bool = True) -> np.ndarray:

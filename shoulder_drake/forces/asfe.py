@@ -232,7 +232,7 @@ def _run_numpy(problem: ForceProblem, th: float, F0: np.ndarray, p: ASFEParamete
             bad[c] = False
             if not bad.any():
                 break
-            L = np.where(bad, np.log(p.redistribution_margin * P / np.where(bad, A, 1.0)), 0.0)
+            L = np.log(np.where(bad, p.redistribution_margin * P / np.where(bad, A, 1.0), 1.0))
             lf = antagonist @ L
             trial = np.where((trial > 0) & (lf != 0.0), trial * np.exp(lf), trial)
         if np.max(p.shrink * trial) <= 0:

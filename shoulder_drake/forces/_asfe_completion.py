@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from .problem import ForceProblem
@@ -15,12 +17,16 @@ class _Completer:
     """
 
     def __init__(self, problem: ForceProblem) -> None:
-        from .criteria import balance_feasible
-
         self.problem = problem
-        self.feasible = balance_feasible(problem)
         self.fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
         self._solver = None
+
+    @cached_property
+    def feasible(self) -> bool:
+        """Can any forces within 0..Fmax balance the load (the exact LP)?  Asked only once a run stalls."""
+        from .criteria import balance_feasible
+
+        return balance_feasible(self.problem)
 
     def _setup(self):
         import osqp

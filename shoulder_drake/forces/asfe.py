@@ -252,12 +252,11 @@ def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> floa
     is larger -- with the arm hanging M_ext is zero, and a tolerance relative
     to it alone could never be met once the cuff supplement is switched on.
     """
-    ext = float(np.linalg.norm(problem.external_moment_Nm))
-    start = float(np.linalg.norm(problem.external_moment_Nm + np.minimum(F0, problem.fmax_N) @ problem.moment_arms_m))
-    return p.tolerance * max(ext, start, 1e-9)
+    return p.tolerance * _start_moment(problem, F0)
 
 
 def _start_moment(problem: ForceProblem, F0: np.ndarray) -> float:
+    """|M_ext| or |M_ext + F0 m|, whichever is larger (N m; at least 1e-9)."""
     return max(float(np.linalg.norm(problem.external_moment_Nm)),
                float(np.linalg.norm(problem.external_moment_Nm + np.minimum(F0, problem.fmax_N) @ problem.moment_arms_m)),
                1e-9)
@@ -393,10 +392,11 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
     if best is None:
         from .criteria import balance_feasible
 
+        feasible = completer.feasible if completer is not None else balance_feasible(problem)
         t = int(np.argmin(np.linalg.norm(problem.external_moment_Nm + runs.forces @ problem.moment_arms_m, axis=1)))
         # Tell "no muscle set can balance this load" (an exact LP) from ASFE
         # itself failing on a load that some forces could balance.
-        if balance_feasible(problem):
+        if feasible:
             st, why = "not_converged", f"ASFE did not balance a feasible load: {runs.reason[t]}"
         else:
             st, why = "infeasible", "no forces within 0..Fmax balance the external moment (LP certificate)"

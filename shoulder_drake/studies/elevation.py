@@ -34,7 +34,7 @@ from ..errors import InputError
 from ..forces import METHODS, ForceProblem, ForceSolution, Load, arm_weight, solve_forces
 from ..forces.loads import ARM_WEIGHT_DISTANCE_M, ARM_WEIGHT_N
 from ..forces.stability import LoadDependentRatioCriterion
-from .results import ElevationStudy, StudyRow
+from .results import ElevationStudy, StudyRow, stress_and_activation_coincide
 
 log = get_logger(__name__)
 
@@ -345,9 +345,7 @@ def _method_notes(methods, rows) -> dict[str, str]:
     """What a reader of the table must know about the methods run (e.g. two criteria that coincide)."""
     notes = {}
     if "sum-stress2" in methods and "sum-activation2" in methods:
-        a = [r.forces_N for r in rows if r.method == "sum-stress2"]
-        b = [r.forces_N for r in rows if r.method == "sum-activation2"]
-        same = all(np.allclose(x, y, rtol=1e-6, atol=1e-6) for x, y in zip(a, b))
+        same = stress_and_activation_coincide(rows)
         notes["sum-stress2 vs sum-activation2"] = (
             "identical forces: every Fmax is 0.8 MPa x PCSA here, so F/PCSA and F/Fmax differ by a constant"
             if same else "they differ: the muscle table gives segments their own Fmax")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..resources import reference_rows, short_citation
-from .results import ElevationStudy
+from .results import ElevationStudy, stress_and_activation_coincide
 
 #: Segment groups of the thesis's muscle panels.
 GROUPS = {
@@ -223,22 +223,8 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
     return paths
 
 
-def coincide(study: ElevationStudy) -> bool:
-    """True when the study ran sum-stress2 and sum-activation2 and they gave the same forces.
-
-    They do by construction while every Fmax is 0.8 MPa x PCSA (F/PCSA and
-    F/Fmax then differ by a constant); a table with its own ``fmax_given_N``
-    column separates them.
-    """
-    methods = {r.method for r in study.rows}
-    if not {"sum-stress2", "sum-activation2"} <= methods:
-        return False
-    a, b = study.method_rows("sum-stress2"), study.method_rows("sum-activation2")
-    return all(np.allclose(x.forces_N, y.forces_N, rtol=1e-6, atol=1e-6) for x, y in zip(a, b))
-
-
 def _coincide_note(study: ElevationStudy) -> str:
-    if coincide(study):
+    if stress_and_activation_coincide(study.rows):
         return ("sum-stress2 and sum-activation2 coincide (one curve under the other): Fmax is proportional to PCSA "
                 "here, so F/PCSA and F/Fmax differ by a constant.")
     return ""

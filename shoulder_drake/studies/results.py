@@ -227,8 +227,20 @@ class ElevationStudy:
         return [Path(out) / n for n in names]
 
 
+def stress_and_activation_coincide(rows) -> bool:
+    """True when ``rows`` hold sum-stress2 and sum-activation2 and they gave the same forces.
+
+    They do by construction while every Fmax is 0.8 MPa x PCSA (F/PCSA and
+    F/Fmax then differ by a constant); a table with its own ``fmax_given_N``
+    column separates them.
+    """
+    a = [r.forces_N for r in rows if r.method == "sum-stress2"]
+    b = [r.forces_N for r in rows if r.method == "sum-activation2"]
+    return bool(a) and bool(b) and all(np.allclose(x, y, rtol=1e-6, atol=1e-6) for x, y in zip(a, b))
+
+
 def _fmt(v) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
-__all__ = ["StudyRow", "ElevationStudy", "ROW_COLUMNS"]
+__all__ = ["StudyRow", "ElevationStudy", "ROW_COLUMNS", "stress_and_activation_coincide"]

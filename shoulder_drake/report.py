@@ -111,19 +111,5 @@ def print_elevation(st, files: list[Path], out: Path) -> None:
           f"equilibrium {t['equilibrium']:.1f})")
 
 
-def print_view(scene, url: str) -> None:
-    from .studies.scene import PRESSURE_SCALE_PA
-
-    r = scene.row
-    print(f"meshcat: {url}", flush=True)
-    print(f"{r.method} at {r.elevation_deg:g} deg elevation: reaction {r.joint_reaction_N:.1f} N "
-          f"({100 * r.joint_reaction_bw:.0f} % BW), stability ratio {r.stability_ratio:.2f} (limit "
-          f"{r.stability_limit:.2f}), head {r.translation_superior_mm:+.2f} mm superior / "
-          f"{r.translation_anterior_mm:+.2f} mm anterior ({r.equilibrium_status}), contact "
-          f"{r.contact_area_mm2:.0f} mm^2, peak {r.peak_pressure_MPa:.1f} MPa", flush=True)
-    print("muscles: tube radius and colour (grey silent -> yellow -> red) by F/Fmax; contact: viridis pressure "
-          f"0-{PRESSURE_SCALE_PA * 1e-6:g} MPa; black: joint reaction (1 mm per 20 N)", flush=True)
-
-
 __all__ = ["print_anatomy", "print_paths", "print_forces", "print_equilibrium",
-           "print_stability_ratios", "print_elevation", "print_view"]
+           "print_stability_ratios", "print_elevation"]

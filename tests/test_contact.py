@@ -168,6 +168,14 @@ def test_stability_ratios_in_the_reference_bands(anatomy, plant):
     assert np.all((drop >= 0.14) & (drop <= 0.31)), drop
 
 
+def test_every_direction_has_a_ratio_at_low_compression(plant):
+    """At 50 N the antero-superior solve once failed at 0.5 mm and the failure poisoned every later step:
+    the row held a ratio of 0 there, and every case whose compression fell below the table's first row
+    errored.  Each of the eight directions must find a positive peak, between its neighbours' order of size."""
+    r = stability_ratios(plant, 50.0, processes=2).ratios
+    assert np.all(r > 0.2) and np.all(r < 0.8), r
+
+
 def test_anterior_defects_lower_anterior_stability(anatomy, plant):
     intact = displacement_ratio(plant, np.pi / 2)[0]
     gap = displacement_ratio(build_plant(anatomy, ArticularParameters(labrum_gap_deg=(45, 135))), np.pi / 2)[0]

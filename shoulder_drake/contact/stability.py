@@ -131,18 +131,33 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
         F, _ = cp.contact()
         return np.array([F @ n - C, F @ e]), F
 
+    def solve(delta: float, x0: np.ndarray, J0):
+        return newton_broyden(lambda y: g(delta, y), x0, converged=lambda r: abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C,
+                              max_iterations=30, jacobian=J0, fd_steps=(5e-6, 5e-6), step_limits=5e-4,
+                              check_last=False)
+
     x = np.array([-2e-5, 0.0])
     x_prev = None
+    x_ok = x.copy()  # the last converged (z, w): a failed solve restarts from it, not from where it stopped
     J = None
     best, best_delta, delta = 0.0, 0.0, 0.0
     while delta <= max_translation_m:
         x_last = x.copy()
         if x_prev is not None:  # secant predictor along the path: saves Newton steps
             x = x + (x - x_prev)
-        res = newton_broyden(lambda y: g(delta, y), x, converged=lambda r: abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C,
-                             max_iterations=30, jacobian=J, fd_steps=(5e-6, 5e-6), step_limits=5e-4,
-                             check_last=False)
+        res = solve(delta, x, J)
+        if not res.converged:
+            # A stale Broyden Jacobian or a predictor past a kink (the head
+            # leaving the cartilage for the labrum) sent Newton astray; one
+            # more try from the last converged point with a fresh
+            # finite-difference Jacobian.  Without it one failure poisoned
+            # every later delta (a ratio of 0 at 50 N antero-superior).
+            res = solve(delta, x_ok, None)
         x, J, F = res.x, res.J, res.aux
+        if res.converged:
+            x_ok = x.copy()
+        else:  # carry nothing of a failed solve into the next delta
+            x, J, x_last = x_ok.copy(), None, x_ok.copy()
         x_prev = x_last
         ratio = -(F @ d) / C
         if res.converged and ratio > best:
@@ -207,7 +222,7 @@ def stability_ratios(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSIO
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
-TABLE_VERSION = 4
+TABLE_VERSION = 5
 
 
 def _row_entry(cp: ContactPlant, c: float, method: str, angles: np.ndarray, fr) -> str:

@@ -56,3 +56,57 @@ class _Completer:
         if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
             return None
         return np.clip(res.x, 0.0, np.where(self.fmax > 0, 1.0, 0.0)) * self.fmax
+
+
+def stabilise(problem: ForceProblem, stability, F: np.ndarray, cuff: np.ndarray,
+              margin_N: float = 0.05) -> tuple[np.ndarray, bool] | None:
+    """Nearest balanced forces to ``F`` within 0..Fmax that keep the joint stable (OSQP).
+
+    Nearest in sum ((F'_i - F_i) / Fmax_i)^2.  First with the ``cuff``
+    segments (K,) bool held at or above their forces in ``F`` (the
+    supplement only adds to the rotator cuff, as the thesis's does), then,
+    if that set is empty, without.  The cone's rows are moved ``margin_N``
+    inside so that the answer passes the criterion's own test.  A
+    load-dependent ratio criterion is frozen at the compression of the
+    last answer (at most 5 passes, as in :func:`.criteria.solve_qp`).
+
+    Returns
+    -------
+    (forces (K,), N; True when the cuff-only-adds restriction held), or None when no such forces exist or
+    OSQP fails.
+    """
+    import osqp
+    import scipy.sparse as sp
+
+    from .criteria import _stability_rows
+    from .stability import LoadDependentRatioCriterion
+
+    K = problem.n
+    fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
+    s = np.where(fmax > 0, fmax, 1.0)
+    y_run = np.clip(np.asarray(F, float) / s, 0.0, np.where(fmax > 0, 1.0, 0.0))
+    up = np.where(fmax > 0, 1.0, 0.0)
+    rhs = -problem.external_moment_Nm
+    load_dependent = isinstance(stability, LoadDependentRatioCriterion)
+    for restricted in (True, False):
+        lo = np.where(cuff & restricted, y_run, 0.0)
+        crit, F_out = stability, np.asarray(F, float)
+        for _ in range(5 if load_dependent else 1):
+            if load_dependent:
+                c = float(-problem.joint_reaction_J_N(F_out) @ problem.glenoid.normal)
+                crit = stability.at(max(1.005 * c, stability.compressions_N[0]))
+            G, g0 = _stability_rows(problem, crit)
+            norm = np.maximum(np.linalg.norm(G, axis=1), 1e-12)
+            G, g0 = G / norm[:, None], g0 / norm - margin_N
+            A = sp.csc_matrix(np.vstack([problem.moment_arms_m.T * fmax, np.eye(K), G * fmax]))
+            solver = osqp.OSQP()
+            solver.setup(sp.identity(K, format="csc"), -y_run, A, np.r_[rhs, lo, np.full(len(G), -np.inf)],
+                         np.r_[rhs, up, g0], verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True,
+                         max_iter=40000)
+            res = solver.solve(raise_error=False)
+            if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+                break
+            F_out = np.clip(res.x, lo, up) * fmax
+            if stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_out)).stable:
+                return F_out, restricted
+    return None

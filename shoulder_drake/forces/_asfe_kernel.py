@@ -1,5 +1,5 @@
 """Compiled ASFE main loop (numba): one threshold run, the same steps as
-:func:`shoulder_drake.forces.asfe._run_numpy`, written as plain loops.
+:func:`shoulder_drake.forces._asfe_reference._run_numpy`, written as plain loops.
 
 numba is used because ASFE's loops are inherently sequential (hundreds to
 a couple of thousand 5 % steps per threshold) and the numpy version spends

@@ -86,8 +86,22 @@ Outer loops:
   balanced, so every mixture is) and the mixture is bisected to the
   stability limit; x is interpolated the same way.  A whole step (1 % of
   Fmax on every cuff segment) otherwise jumped the reaction by tens of
-  newtons where the level changed between poses.  If no level is stable,
-  the last balanced solution is returned with ``stable = False``.
+  newtons where the level changed between poses.
+* Before the ladder, an exact LP asks whether any forces within 0..Fmax
+  balance the load with a stable joint; if none do, the result is
+  ``infeasible`` with that certificate (the balanced, unstable forces are
+  kept for inspection) and the ladder is not climbed.
+* Stabilisation (*choice*).  If a stable set exists but no level up to
+  ``supplement_max`` reached it (a uniform ground level on every cuff
+  segment is not always the right direction: with the supraspinatus torn
+  the remaining cuff's shear grows with its compression), the last level's
+  solution is moved to the nearest balanced, stable forces within bounds,
+  nearest in sum ((dF_i) / Fmax_i)^2, with the cuff segments held at or
+  above their forces (the supplement only adds to the cuff; if that set is
+  empty, the restriction is dropped).  ``details["stabilised"]`` and
+  ``details["stabilise_shift"]`` (the move's activation norm) say so.
+  ``ASFEParameters(stabilise=False)`` returns the ladder's last solution
+  with ``stable = False`` instead, as the thesis would.
 
 If no threshold run converges, the result is ``infeasible`` only when an
 exact LP confirms that no forces within their bounds balance the load;
@@ -95,7 +109,7 @@ otherwise ASFE itself failed and the result is ``not_converged`` (only
 possible with ``completion=False``).
 
 The main loop runs compiled (``_asfe_kernel.run_one``, numba); the numpy
-version :func:`_run_numpy` is the readable reference and the test oracle.
+version :func:`._asfe_reference._run_numpy` is the readable reference and the test oracle.
 """
 
 from __future__ import annotations
@@ -129,6 +143,8 @@ class ASFEParameters:
     threshold_ramp : width of the linear group-A membership ramp around the threshold
     supplement_step, supplement_max : the rotator-cuff ground level's ladder (fractions of Fmax)
     completion : complete stalled runs to the nearest balanced forces (module docstring)
+    stabilise : move a solution the whole supplement ladder left unstable to the nearest stable balanced forces
+        (module docstring)
     """
 
     thresholds: tuple[float, ...] = tuple(np.round(np.arange(0.2, 1.4001, 0.1), 10))
@@ -144,6 +160,7 @@ class ASFEParameters:
     supplement_step: float = 0.01
     supplement_max: float = 0.5
     completion: bool = True
+    stabilise: bool = True
 
     def __post_init__(self) -> None:
         th = np.asarray(self.thresholds, float)
@@ -171,78 +188,6 @@ class _Runs:
     loops: np.ndarray  # (T,)
     reason: list[str]
     completion: np.ndarray  # (T,) share of the starting moment left to the completion (0: the loop converged)
-
-
-def _run_numpy(problem: ForceProblem, th: float, F0: np.ndarray, p: ASFEParameters) -> tuple[np.ndarray, int, int]:
-    """One threshold run in numpy: (forces (K,), code, loops); codes as :data:`._asfe_kernel.REASONS`.
-
-    The readable reference of the compiled kernel, which performs the same steps.
-    """
-    m = problem.moment_arms_m  # (K, 3)
-    fmax = problem.fmax_N
-    able = problem.enabled & (fmax > 0)
-    R = problem.pcsa_m2 / problem.pcsa_m2.max()
-    band = p.role_band_m
-    F = np.minimum(F0, fmax)
-    off = ~able | (F >= fmax)
-    tol = _tolerance(problem, F0, p)
-    V = problem.external_moment_Nm + F @ m
-    best_err, best_loop, loops = np.inf, 0, 0
-    while True:
-        err = float(np.sqrt(V @ V))
-        if err <= tol:
-            return F, 0, loops
-        if err < best_err * (1 - p.stall_drop):
-            best_err, best_loop = err, loops
-        if loops - best_loop > p.stall_loops:
-            return F, 5, loops
-        if loops >= p.max_loops:
-            return F, 6, loops
-        loops += 1
-        sig = np.abs(V) > tol / np.sqrt(3.0)
-        sV = np.sign(V)
-        c = int(np.argmax(np.abs(V)))
-        o = np.where(able[:, None], np.clip(-sV * m / band, 0.0, 1.0), 0.0)  # (K, 3) opposing weights
-        if not np.any((o[:, c] > 0) & ~off):
-            return F, 1, loops
-        pot = fmax * np.abs(m[:, c])
-        mean_pot = (o[:, c] * pot).sum() / o[:, c].sum()
-        x = pot / mean_pot - th
-        ga = np.clip(x / p.threshold_ramp + 0.5, 0.0, 1.0) if p.threshold_ramp > 0 else (x > 0).astype(float)
-        b = np.prod(np.where(sig, o, 1.0), axis=1)
-        w = np.where(off, 0.0, np.maximum(o[:, c] * ga, b))
-        if not np.any(w > 0):
-            w = np.where(off, 0.0, o[:, c])
-        d = (w * R) @ m
-        fu_c = -V[c] / d[c] if abs(d[c]) > 1e-15 else np.nan
-        dd = float(d @ d)
-        fu = -float(V @ d) / dd if dd > 0 else np.nan
-        if not fu > 0:
-            fu = fu_c
-        if not (np.isfinite(fu) and fu > 0):
-            return F, 2, loops
-        trial = w * R * fu
-        antagonist = np.clip(sV * m / band, 0.0, 1.0)  # (K, 3)
-        for _ in range(20):
-            M = trial[:, None] * m
-            Mp, Mn = np.where(M > 0, M, 0.0).sum(0), -np.where(M < 0, M, 0.0).sum(0)
-            P, A = np.where(sV < 0, Mp, Mn), np.where(sV < 0, Mn, Mp)
-            bad = (sig & (np.abs(V) >= p.redistribution_min_fraction * abs(V[c])) & (P > 0)
-                   & (A > p.redistribution_margin * P * (1 + 1e-9)))
-            bad[c] = False
-            if not bad.any():
-                break
-            L = np.log(np.where(bad, p.redistribution_margin * P / np.where(bad, A, 1.0), 1.0))
-            lf = antagonist @ L
-            trial = np.where((trial > 0) & (lf != 0.0), trial * np.exp(lf), trial)
-        if np.max(p.shrink * trial) <= 0:
-            return F, 3, loops
-        F_new = np.minimum(F + p.shrink * trial, fmax)
-        if not np.any(np.abs(F_new - F) > 1e-12):
-            return F_new, 4, loops
-        F = F_new
-        off |= F >= fmax * (1 - 1e-12)
-        V = problem.external_moment_Nm + F @ m
 
 
 def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> float:
@@ -276,6 +221,8 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     forces, status, loops, reason, share = [], [], [], [], []
     for th in thresholds:
         if numpy:
+            from ._asfe_reference import _run_numpy
+
             F, code, n = _run_numpy(problem, float(th), np.asarray(F0, float), p)
         else:
             F, code, n = run_one(m, fmax, able, R, np.asarray(problem.external_moment_Nm, float),
@@ -312,6 +259,21 @@ def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters, completer: 
             if n < best_norm:
                 best, best_norm = t, n
     return best, runs
+
+
+def _stable_set_exists(problem: ForceProblem, stability) -> bool:
+    """Can any forces within 0..Fmax balance the load with a stable joint?  (An exact LP.)
+
+    A load-dependent ratio criterion is tested with its largest limit in
+    every direction over the tabulated compressions: a cone that holds every
+    compression's, so "none" is still a certificate.
+    """
+    from .criteria import balance_feasible
+    from .stability import LoadDependentRatioCriterion, RatioCriterion
+
+    if isinstance(stability, LoadDependentRatioCriterion):
+        stability = RatioCriterion(tuple(np.max(np.asarray(stability.limits, float), axis=0)))
+    return balance_feasible(problem, stability)
 
 
 def _refine(problem: ForceProblem, stability, F_lo: np.ndarray, F_hi: np.ndarray, iterations: int = 30) -> float:
@@ -362,9 +324,13 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
     extra: dict = {}
     F_best = None if best is None else runs.forces[best]
     rc = problem.rotator_cuff & problem.enabled
+    certificate = None
     if best is not None and stability is not None and problem.glenoid is not None and rc.any():
         ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_best))
         n_steps = int(round(p.supplement_max / p.supplement_step))
+        if not ev.stable and not _stable_set_exists(problem, stability):
+            n_steps, certificate = 0, ("no forces within 0..Fmax balance the load with a stable joint "
+                                       "(LP certificate)")
         k = 0
         F_prev, x_prev = F_best, 0.0
         while not ev.stable and k < n_steps:  # raise the ground level step by step (thesis)
@@ -384,6 +350,15 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
                 extra = dict(supplement_levels=(x_prev, level), supplement_mixture=lam)
             else:
                 F_prev, x_prev = F_best, level
+        if not ev.stable and certificate is None and p.stabilise:
+            from ._asfe_completion import stabilise
+
+            out = stabilise(problem, stability, F_best, rc)
+            if out is not None:
+                moved = float(np.linalg.norm((out[0] - F_best) / np.where(problem.fmax_N > 0, problem.fmax_N, 1.0)))
+                F_best = out[0]
+                extra = dict(extra, stabilised=("cuff supplement only" if out[1] else "all segments"),
+                             stabilise_shift=moved)
     common = dict(total_loops=total, supplement_sweeps=sweeps,
                   thresholds_converged=int(sum(st == "converged" and s == 0 for st, s in zip(runs.status,
                                                                                               runs.completion))),
@@ -403,6 +378,11 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
         return make_solution(problem, "asfe", st, runs.forces[t], stability, time.perf_counter() - t0, supplement=x,
                              threshold=float(p.thresholds[t]), loops=int(runs.loops[t]), stop_reason=why,
                              asfe_reason=runs.reason[t], completion_fraction=0.0, **common)
+    if certificate is not None:
+        return make_solution(problem, "asfe", "infeasible", F_best, stability, time.perf_counter() - t0,
+                             supplement=x, threshold=float(p.thresholds[best]), loops=int(runs.loops[best]),
+                             stop_reason=certificate, asfe_reason=runs.reason[best],
+                             completion_fraction=float(runs.completion[best]), **common)
     return make_solution(problem, "asfe", "converged", F_best, stability, time.perf_counter() - t0,
                          supplement=x, threshold=float(p.thresholds[best]), loops=int(runs.loops[best]),
                          stop_reason=runs.reason[best], completion_fraction=float(runs.completion[best]),

@@ -219,13 +219,19 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
                          polish=int(res.info.status_polish), **extra)
 
 
-def balance_feasible(problem: ForceProblem) -> bool:
-    """Can any forces 0 <= F <= Fmax balance the external moment?  (An exact LP, HiGHS.)"""
+def balance_feasible(problem: ForceProblem, stability=None) -> bool:
+    """Can any forces 0 <= F <= Fmax balance the external moment (and, given a ratio or geometric
+    criterion, keep the joint reaction inside its cone)?  An exact LP, HiGHS."""
     from scipy.optimize import linprog
 
     fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
-    res = linprog(np.zeros(problem.n), A_eq=problem.moment_arms_m.T, b_eq=-problem.external_moment_Nm,
-                  bounds=list(zip(np.zeros(problem.n), fmax)), method="highs")
+    A_ub = b_ub = None
+    if stability is not None:
+        A_ub, b_ub = _stability_rows(problem, stability)
+        norm = np.maximum(np.linalg.norm(A_ub, axis=1), 1e-12)
+        A_ub, b_ub = A_ub / norm[:, None], b_ub / norm
+    res = linprog(np.zeros(problem.n), A_ub=A_ub, b_ub=b_ub, A_eq=problem.moment_arms_m.T,
+                  b_eq=-problem.external_moment_Nm, bounds=list(zip(np.zeros(problem.n), fmax)), method="highs")
     return res.status == 0
 
 

@@ -30,8 +30,10 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
 REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
-REFERENCE_NOTE = ("issue 13: ASFE's graded roles, stall rule, completion and refined supplement; min-max-stress's "
-                  "tie-break; sum-activation3 added (54 rows: 6 methods x 9 poses). The other QP rows are as at 222b331.")
+REFERENCE_NOTE = ("issue 13 (session 5): ASFE's nearest-stable cuff supplement, soft minimum over thresholds and 3 mm "
+                  "role band, on top of session 4's graded roles, stall rule, completion; min-max-stress's tie-break; "
+                  "sum-activation3 (54 rows: 6 methods x 9 poses). Written with drake 1.51.1, numpy 2.4.6, libigl "
+                  "2.6.3, trimesh 5.2.5, after the stability-ratio restart fix (TABLE_VERSION 5).")
 
 
 def read_table(path: Path) -> list[dict[str, str]]:

@@ -222,8 +222,14 @@ def test_asfe_records_its_choices(anatomy, sweep):
     # Either the loop met the tolerance, or it stalled and the completion balanced the rest (said so).
     assert "tolerance" in s.detail("stop_reason") or (s.detail("stop_reason").startswith("completed")
                                                       and s.detail("completion_fraction") > 0)
-    # The supplement lies on the ladder, refined between the last unstable level and the first stable one.
-    p = sd.ASFEParameters()
+    # The default supplement is the nearest stable forces (said so); the thesis's ladder lies on its levels,
+    # refined between the last unstable level and the first stable one.
+    x = s.rotator_cuff_supplement_fraction
+    assert 0 <= x <= 1 and s.stable
+    if x > 0:
+        assert s.detail("stabilised") == "cuff supplement only" and s.detail("stabilise_shift") > 0
+    p = sd.ASFEParameters(supplement="ladder")
+    s = solve_asfe(prob, RatioCriterion(), p)
     x = s.rotator_cuff_supplement_fraction
     assert 0 <= x <= p.supplement_max
     if x > 0:

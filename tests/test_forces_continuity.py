@@ -118,12 +118,18 @@ def test_refined_supplement_sits_on_the_limit(anatomy, sweep):
                                    glenoid=anatomy.glenoid)
     base = sd.solve_forces(prob, "asfe")
     crit = RatioCriterion(limits=(0.9 * base.stability_ratio,) * 8)  # just below: the cuff must help
-    s = sd.solve_forces(prob, "asfe", crit)
+    s = sd.solve_forces(prob, "asfe", crit, params=sd.ASFEParameters(supplement="ladder"))
     assert s.status == "solved" and s.stable
     lo, hi = s.detail("supplement_levels")
     assert lo < s.rotator_cuff_supplement_fraction <= hi
     # On the limit (bisection to 2^-30 of the mixture), not a whole step inside it.
     assert s.stability_ratio == pytest.approx(s.stability_limit, rel=1e-3)
+    # The default, nearest stable forces, sits on the limit too, with no more cuff than the ladder's.
+    n = sd.solve_forces(prob, "asfe", crit)
+    assert n.status == "solved" and n.stable and n.stability_ratio == pytest.approx(n.stability_limit, rel=1e-3)
+    assert 0 < n.rotator_cuff_supplement_fraction <= s.rotator_cuff_supplement_fraction
+    rc = prob.rotator_cuff & prob.enabled
+    assert np.all(n.forces_N[rc] >= base.forces_N[rc] - 1e-6 * prob.fmax_N[rc])  # the cuff only gains
 
 
 def test_table_fmax_lets_stress_and_activation_differ(tmp_path, anatomy):
@@ -146,3 +152,39 @@ def test_table_fmax_lets_stress_and_activation_differ(tmp_path, anatomy):
     with pytest.raises(sd.InputError, match="fmax_given_N"):
         sd.load_anatomy(muscle_table=write_table(tmp_path / "bad.csv", lambda r: r["DEL3"].update(fmax_given_N="-1"),
                                                  cols + ["fmax_given_N"]))
+
+
+@given(k=st.integers(0, 4), hand=st.floats(0.0, 40.0), scale=st.floats(0.3, 1.0))
+@settings(max_examples=10, deadline=None)
+def test_asfe_is_stable_or_certified(anatomy, sweep, k, hand, scale):
+    """With a stability criterion ASFE ends stable, or infeasible with an LP certificate: never balanced and
+    unstable (the torn supraspinatus at 45 deg / 20 N once came back unstable with a stable set available)."""
+    from shoulder_drake.forces.criteria import balance_feasible
+
+    prob = ForceProblem.from_paths(anatomy, sweep[k], arm_weight(sweep[k].pose, hand_load_N=hand),
+                                   glenoid=anatomy.glenoid, disable=("SSP1", "SSP2"))
+    crit = RatioCriterion(limits=tuple(scale * np.asarray(sd.forces.DEFAULT_LIMITS)))
+    s = sd.solve_forces(prob, "asfe", crit, params=sd.ASFEParameters(supplement_max=0.1))
+    assert s.status in ("solved", "infeasible"), s.status
+    if s.status == "solved":
+        assert s.stable
+        assert np.linalg.norm(prob.residual(s.forces_N)) <= 1e-3 * max(np.linalg.norm(prob.external_moment_Nm), 1.0)
+        assert np.all(s.forces_N >= -1e-9) and np.all(s.forces_N <= prob.fmax_N * (1 + 1e-6))
+    else:
+        assert not balance_feasible(prob, crit)
+    # The QP with the same cone agrees on whether a stable set exists.
+    assert (sd.solve_forces(prob, "sum-activation2", crit).status == "solved") == (s.status == "solved")
+
+
+def test_stabilisation_reaches_what_the_ladder_cannot(anatomy, sweep):
+    prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose, hand_load_N=20.0),
+                                   glenoid=anatomy.glenoid, disable=("SSP1", "SSP2"))
+    crit = RatioCriterion(limits=tuple(0.5 * np.asarray(sd.forces.DEFAULT_LIMITS)))
+    short = sd.ASFEParameters(supplement_max=0.02)  # a ladder too short to reach the limit
+    thesis = sd.solve_forces(prob, "asfe", crit, params=sd.ASFEParameters(supplement_max=0.02, stabilise=False))
+    s = sd.solve_forces(prob, "asfe", crit, params=short)
+    assert thesis.status == "solved" and not thesis.stable  # the thesis's ladder alone
+    assert s.status == "solved" and s.stable and s.detail("stabilised") == "cuff supplement only"
+    # The supplement only adds to the cuff: no cuff segment below the ladder's last solution.
+    rc = prob.rotator_cuff & prob.enabled
+    assert np.all(s.forces_N[rc] >= thesis.forces_N[rc] - 1e-6 * prob.fmax_N[rc])

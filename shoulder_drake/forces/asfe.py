@@ -54,13 +54,17 @@ mean joins group A with its whole PCSA share.  Between neighbouring poses
 that changed the recruitment, and the forces jumped (e.g. ISP2's plane
 moment arm +0.1 -> -0.2 mm between 13 and 14 deg took 68 N off it).  Here
 the roles are graded: a segment opposes V_j with weight
-clip(-sign(V_j) m_ij / ``role_band_m``, 0, 1) (1 beyond 1 mm, as before),
+clip(-sign(V_j) m_ij / ``role_band_m``, 0, 1) (1 beyond 3 mm, as before),
 its membership of group A is that weight times a linear ramp of width
 ``threshold_ramp`` around the threshold (0.2, two steps of the sweep), and
 its share in step 3 is the membership weight times R_i.  The mean
 potential is weighted the same way.  Redistribution scales a segment by
 the factors of the axes it is an antagonist on, to the same graded
 weights.  Away from the bands this is the thesis's algorithm exactly.
+The band is 3 mm (it was 1 mm): moment arms cross zero at 1-1.5 mm per
+degree (BICL's axial arm -0.3 -> +0.3 mm between 66 and 68 deg, DEL6's
+elevation arm -0.3 -> +0.4 mm between 78 and 79 deg), so a 1 mm band was
+crossed within a step of 2 deg and BICL jumped 3 -> 40 N, DEL6 0 -> 50 N.
 
 Completion (*choice*).  A run that stops short of the tolerance on a load
 that some forces within 0..Fmax can balance (an exact LP) is completed:
@@ -75,33 +79,49 @@ jumped to another threshold's pattern between neighbouring poses.
 
 Outer loops:
 
-* Threshold sweep over ``thresholds`` (0.2-1.4 by 0.1): the converged run
-  with the smallest joint resultant |sum F_i u_i + F_ext| is kept.
+* Threshold sweep over ``thresholds`` (0.2-1.4 by 0.1): the thesis keeps
+  the converged run with the smallest joint resultant R = |sum F_i u_i +
+  F_ext|.  *Choice*: a soft minimum, the mean of the converged runs'
+  forces weighted by exp(-(R_t - R_min) / (``threshold_blend`` R_min))
+  (5 %: runs within a few per cent of the smallest count, the others
+  vanish).  Every run is balanced, so every mixture is, and its resultant
+  is at most the weighted mean of theirs.  The hard minimum switched
+  between two thresholds' patterns of similar resultant from one pose to
+  the next.  ``threshold`` in ``details`` is the smallest run's.
 * Stability: if a criterion is given and the kept solution is unstable,
-  every rotator-cuff segment starts from a ground-level force x * Fmax,
-  x raised by ``supplement_step`` up to ``supplement_max``, and the sweep
-  is rerun (thesis).  At the first stable level the supplement is refined
-  between that level and the last balanced unstable one (*choice*): the
-  forces are interpolated linearly between the two solutions (both
-  balanced, so every mixture is) and the mixture is bisected to the
-  stability limit; x is interpolated the same way.  A whole step (1 % of
-  Fmax on every cuff segment) otherwise jumped the reaction by tens of
-  newtons where the level changed between poses.
-* Before the ladder, an exact LP asks whether any forces within 0..Fmax
-  balance the load with a stable joint; if none do, the result is
-  ``infeasible`` with that certificate (the balanced, unstable forces are
-  kept for inspection) and the ladder is not climbed.
-* Stabilisation (*choice*).  If a stable set exists but no level up to
-  ``supplement_max`` reached it (a uniform ground level on every cuff
-  segment is not always the right direction: with the supraspinatus torn
-  the remaining cuff's shear grows with its compression), the last level's
-  solution is moved to the nearest balanced, stable forces within bounds,
-  nearest in sum ((dF_i) / Fmax_i)^2, with the cuff segments held at or
-  above their forces (the supplement only adds to the cuff; if that set is
-  empty, the restriction is dropped).  ``details["stabilised"]`` and
-  ``details["stabilise_shift"]`` (the move's activation norm) say so.
-  ``ASFEParameters(stabilise=False)`` returns the ladder's last solution
-  with ``stable = False`` instead, as the thesis would.
+  an exact LP first asks whether any forces within 0..Fmax balance the
+  load with a stable joint; if none do, the result is ``infeasible`` with
+  that certificate (the balanced, unstable forces are kept for
+  inspection).  Otherwise the rotator cuff is supplemented, in one of two
+  ways (``supplement``):
+
+  - ``ladder`` (the thesis): every cuff segment starts from a ground-level
+    force x * Fmax, x raised by ``supplement_step`` up to
+    ``supplement_max``, and the sweep is rerun.  At the first stable level
+    the supplement is refined between that level and the last balanced
+    unstable one (*choice*): the two solutions are mixed (both balanced, so
+    every mixture is) and the mixture bisected to the stability limit; x
+    is interpolated the same way.
+  - ``nearest`` (*choice*, the default): the kept solution is moved to the
+    nearest balanced, stable forces within bounds, nearest in sum ((dF_i) /
+    Fmax_i)^2, with every cuff segment held at or above its force (the
+    supplement only adds to the cuff, as the thesis's does; if that set is
+    empty the restriction is dropped).  A QP (OSQP).  The reported
+    supplement fraction is the cuff's added force over the cuff's summed
+    Fmax (x itself for a uniform ground level).  Why not the ladder: the
+    first stable level is not monotone in pose (the rerun sweep picks
+    another threshold's pattern at each level: x 0.08 -> 0.15 -> 0.12
+    between 78, 80 and 82 deg, the reaction 629 -> 1001 -> 876 N), and a
+    uniform ground level is not always a direction that stabilises (with
+    the supraspinatus torn the remaining cuff's shear grows with its
+    compression: at 45 deg and 20 N no level up to 50 % was stable, though
+    stable forces exist).  The projection is continuous in the pose.
+  - ``stabilise`` (with ``ladder``): a solution no level made stable is
+    moved as under ``nearest``.  ``details["stabilised"]`` and
+    ``details["stabilise_shift"]`` (the move's activation norm) say when
+    it happened; ``ASFEParameters(supplement="ladder", stabilise=False)``
+    returns the ladder's last solution with ``stable = False``, as the
+    thesis would.
 
 If no threshold run converges, the result is ``infeasible`` only when an
 exact LP confirms that no forces within their bounds balance the load;
@@ -125,6 +145,10 @@ from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
 
+#: How the rotator-cuff supplement is sized (module docstring, "Outer loops").
+SUPPLEMENTS = ("nearest", "ladder")
+
+
 @dataclass(frozen=True, kw_only=True)
 class ASFEParameters:
     """ASFE's parameters; defaults are the thesis's values (SPEC §3) and the choices of the module docstring.
@@ -141,7 +165,11 @@ class ASFEParameters:
     redistribution_min_fraction : components smaller than this fraction of |V_c| are not redistributed against
     role_band_m : m, moment arms below this are graded roles (opposing / aggravating), not all-or-nothing
     threshold_ramp : width of the linear group-A membership ramp around the threshold
+    supplement : ``nearest`` (the least cuff supplement that stabilises, a QP) or ``ladder`` (the thesis's
+        uniform ground level raised step by step)
     supplement_step, supplement_max : the rotator-cuff ground level's ladder (fractions of Fmax)
+    threshold_blend : width of the soft minimum over the threshold runs, a fraction of the smallest resultant
+        (0: keep the single smallest, the thesis's rule)
     completion : complete stalled runs to the nearest balanced forces (module docstring)
     stabilise : move a solution the whole supplement ladder left unstable to the nearest stable balanced forces
         (module docstring)
@@ -155,14 +183,18 @@ class ASFEParameters:
     stall_drop: float = 0.05
     redistribution_margin: float = 0.9
     redistribution_min_fraction: float = 0.1
-    role_band_m: float = 1e-3
+    role_band_m: float = 3e-3
     threshold_ramp: float = 0.2
     supplement_step: float = 0.01
     supplement_max: float = 0.5
     completion: bool = True
     stabilise: bool = True
+    threshold_blend: float = 0.05
+    supplement: str = "nearest"
 
     def __post_init__(self) -> None:
+        if self.supplement not in SUPPLEMENTS:
+            raise InputError(f"supplement must be one of {list(SUPPLEMENTS)}, given {self.supplement!r}.")
         th = np.asarray(self.thresholds, float)
         if th.ndim != 1 or len(th) == 0 or not np.all(np.isfinite(th)) or np.any(th < 0):
             raise InputError(f"thresholds must be a non-empty sequence of finite values >= 0, given {self.thresholds!r}.")
@@ -171,7 +203,7 @@ class ASFEParameters:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and lo < v <= hi):
                 raise InputError(f"{name} must lie in ({lo:g}, {hi:g}], given {v!r}.")
-        for name in ("redistribution_min_fraction", "role_band_m", "threshold_ramp", "stall_drop"):
+        for name in ("redistribution_min_fraction", "role_band_m", "threshold_ramp", "stall_drop", "threshold_blend"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and 0.0 <= v < 1.0):
                 raise InputError(f"{name} must lie in [0, 1), given {v!r}.")
@@ -250,15 +282,23 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
 
 
 def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters, completer: _Completer | None = None):
-    """Run the threshold sweep; (best index or None, runs).  Best = converged with the smallest resultant."""
+    """Run the threshold sweep; (best index or None, runs, kept forces or None).
+
+    Best = the converged run with the smallest resultant; the kept forces
+    are the soft minimum over the converged runs (module docstring), which
+    is that run's forces when ``threshold_blend`` is 0.
+    """
     runs = _runs(problem, np.asarray(p.thresholds, float), F0, p, completer=completer)
-    best, best_norm = None, np.inf
-    for t, st in enumerate(runs.status):
-        if st == "converged":
-            n = float(np.linalg.norm(problem.joint_reaction_J_N(runs.forces[t])))
-            if n < best_norm:
-                best, best_norm = t, n
-    return best, runs
+    ok = np.array([st == "converged" for st in runs.status])
+    if not ok.any():
+        return None, runs, None
+    R = np.linalg.norm(runs.forces @ problem.lines_of_action + problem.external_force_J_N, axis=1)
+    R = np.where(ok, R, np.inf)
+    best = int(np.argmin(R))
+    if p.threshold_blend <= 0:
+        return best, runs, runs.forces[best]
+    w = np.where(ok, np.exp(-(R - R[best]) / (p.threshold_blend * max(R[best], 1e-9))), 0.0)
+    return best, runs, (w / w.sum()) @ runs.forces
 
 
 def _stable_set_exists(problem: ForceProblem, stability) -> bool:
@@ -317,12 +357,11 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
     t0 = time.perf_counter()
     F0 = np.zeros(problem.n)
     completer = _Completer(problem) if p.completion else None
-    best, runs = _sweep(problem, F0, p, completer)
+    best, runs, F_best = _sweep(problem, F0, p, completer)
     total = int(runs.loops.sum())
     sweeps = 1
     x = 0.0
     extra: dict = {}
-    F_best = None if best is None else runs.forces[best]
     rc = problem.rotator_cuff & problem.enabled
     certificate = None
     if best is not None and stability is not None and problem.glenoid is not None and rc.any():
@@ -331,17 +370,19 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
         if not ev.stable and not _stable_set_exists(problem, stability):
             n_steps, certificate = 0, ("no forces within 0..Fmax balance the load with a stable joint "
                                        "(LP certificate)")
+        if p.supplement == "nearest":
+            n_steps = 0
         k = 0
         F_prev, x_prev = F_best, 0.0
         while not ev.stable and k < n_steps:  # raise the ground level step by step (thesis)
             k += 1
             level = k * p.supplement_step
-            cand, cr = _sweep(problem, np.where(rc, level * problem.fmax_N, 0.0), p, completer)
+            cand, cr, F_cand = _sweep(problem, np.where(rc, level * problem.fmax_N, 0.0), p, completer)
             sweeps += 1
             total += int(cr.loops.sum())
             if cand is None:
                 continue
-            best, runs, x, F_best = cand, cr, level, cr.forces[cand]
+            best, runs, x, F_best = cand, cr, level, F_cand
             ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_best))
             if ev.stable:  # refine between the last unstable level and this one (module docstring)
                 lam = _refine(problem, stability, F_prev, F_best)
@@ -356,6 +397,8 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
             out = stabilise(problem, stability, F_best, rc)
             if out is not None:
                 moved = float(np.linalg.norm((out[0] - F_best) / np.where(problem.fmax_N > 0, problem.fmax_N, 1.0)))
+                # As a ground level: the cuff's added force over the cuff's capacity (x for a uniform level).
+                x += float(np.sum(np.maximum(out[0] - F_best, 0.0)[rc]) / np.sum(problem.fmax_N[rc]))
                 F_best = out[0]
                 extra = dict(extra, stabilised=("cuff supplement only" if out[1] else "all segments"),
                              stabilise_shift=moved)

@@ -66,7 +66,10 @@ def solve_polynomial(problem: ForceProblem, stability, start: ForceSolution, row
         G, g0 = rows
         Ga = G[:, idx] * fm
         gs = np.maximum(np.abs(Ga).max(axis=1), 1e-12)
-        cons.append({"type": "ineq", "fun": lambda a: (g0 - Ga @ a) / gs, "jac": lambda a: -Ga / gs[:, None]})
+        # 1 mN inside the cone: SLSQP ends on an active row, and a hair outside it (6e-10 of the ratio at
+        # the hanging arm) failed the criterion's own test.
+        g_in = g0 - 1e-3 * np.linalg.norm(G, axis=1)
+        cons.append({"type": "ineq", "fun": lambda a: (g_in - Ga @ a) / gs, "jac": lambda a: -Ga / gs[:, None]})
     a0 = np.clip(start.forces_N[idx] / fm, 0.0, 1.0)
     f0 = max(float(np.sum(a0 ** EXPONENT)), 1e-12)  # objective O(1) whatever the load
     res = minimize(lambda a: float(np.sum(a ** EXPONENT)) / f0, a0, jac=lambda a: EXPONENT * a ** (EXPONENT - 1) / f0,

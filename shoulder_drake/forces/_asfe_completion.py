@@ -1,4 +1,5 @@
-"""ASFE's completion of stalled runs (see :mod:`shoulder_drake.forces.asfe`, "Completion")."""
+"""ASFE's completion of stalled runs and its stabilisation (see :mod:`shoulder_drake.forces.asfe`, "Completion",
+"Outer loops")."""
 
 from __future__ import annotations
 
@@ -110,3 +111,30 @@ def stabilise(problem: ForceProblem, stability, F: np.ndarray, cuff: np.ndarray,
             if stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_out)).stable:
                 return F_out, restricted
     return None
+
+
+def _stable_set_exists(problem: ForceProblem, stability) -> bool:
+    """Can any forces within 0..Fmax balance the load with a stable joint?  (An exact LP.)
+
+    A load-dependent ratio criterion is tested with its largest limit in
+    every direction over the tabulated compressions: a cone that holds every
+    compression's, so "none" is still a certificate.
+    """
+    from .criteria import balance_feasible
+    from .stability import LoadDependentRatioCriterion, RatioCriterion
+
+    if isinstance(stability, LoadDependentRatioCriterion):
+        stability = RatioCriterion(tuple(np.max(np.asarray(stability.limits, float), axis=0)))
+    return balance_feasible(problem, stability)
+
+
+def _frozen_cone_empty(problem: ForceProblem, stability, F: np.ndarray) -> bool:
+    """For a load-dependent ratio criterion: no balanced forces inside the cone of the limits at the
+    compression of ``F`` (the rule :func:`.criteria.solve_qp` answers ``infeasible`` by)."""
+    from .criteria import balance_feasible
+    from .stability import LoadDependentRatioCriterion
+
+    if not isinstance(stability, LoadDependentRatioCriterion):
+        return False
+    c = float(-problem.joint_reaction_J_N(F) @ problem.glenoid.normal)
+    return not balance_feasible(problem, stability.at(max(c, stability.compressions_N[0])))

@@ -92,8 +92,12 @@ Outer loops:
   an exact LP first asks whether any forces within 0..Fmax balance the
   load with a stable joint; if none do, the result is ``infeasible`` with
   that certificate (the balanced, unstable forces are kept for
-  inspection).  Otherwise the rotator cuff is supplemented, in one of two
-  ways (``supplement``):
+  inspection).  (With load-dependent limits the LP uses each direction's
+  largest limit, a cone holding every compression's; when the supplement
+  below then finds no stable forces and the cone of the limits at the
+  solution's own compression admits none either, the result is
+  ``infeasible`` too: the QP criteria's rule.)  Otherwise the rotator cuff
+  is supplemented, in one of two ways (``supplement``):
 
   - ``ladder`` (the thesis): every cuff segment starts from a ground-level
     force x * Fmax, x raised by ``supplement_step`` up to
@@ -140,7 +144,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ._asfe_completion import _Completer
+from ._asfe_completion import _Completer, _frozen_cone_empty, _stable_set_exists
 from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
@@ -301,21 +305,6 @@ def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters, completer: 
     return best, runs, (w / w.sum()) @ runs.forces
 
 
-def _stable_set_exists(problem: ForceProblem, stability) -> bool:
-    """Can any forces within 0..Fmax balance the load with a stable joint?  (An exact LP.)
-
-    A load-dependent ratio criterion is tested with its largest limit in
-    every direction over the tabulated compressions: a cone that holds every
-    compression's, so "none" is still a certificate.
-    """
-    from .criteria import balance_feasible
-    from .stability import LoadDependentRatioCriterion, RatioCriterion
-
-    if isinstance(stability, LoadDependentRatioCriterion):
-        stability = RatioCriterion(tuple(np.max(np.asarray(stability.limits, float), axis=0)))
-    return balance_feasible(problem, stability)
-
-
 def _refine(problem: ForceProblem, stability, F_lo: np.ndarray, F_hi: np.ndarray, iterations: int = 30) -> float:
     """Smallest mixture weight lam in (0, 1] with (1 - lam) F_lo + lam F_hi stable (F_hi stable), by bisection."""
     lo, hi = 0.0, 1.0
@@ -391,10 +380,14 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
                 extra = dict(supplement_levels=(x_prev, level), supplement_mixture=lam)
             else:
                 F_prev, x_prev = F_best, level
-        if not ev.stable and certificate is None and p.stabilise:
+        if not ev.stable and certificate is None and (p.stabilise or p.supplement == "nearest"):
             from ._asfe_completion import stabilise
 
             out = stabilise(problem, stability, F_best, rc)
+            if out is None and _frozen_cone_empty(problem, stability, F_best):
+                certificate = ("no forces within 0..Fmax balance the load inside the stability cone of the limits "
+                               "at this solution's compression (LP certificate; the limits fall with compression, "
+                               "so a stable set would have to press less)")
             if out is not None:
                 moved = float(np.linalg.norm((out[0] - F_best) / np.where(problem.fmax_N > 0, problem.fmax_N, 1.0)))
                 # As a ground level: the cuff's added force over the cuff's capacity (x for a uniform level).

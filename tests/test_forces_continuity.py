@@ -180,11 +180,32 @@ def test_stabilisation_reaches_what_the_ladder_cannot(anatomy, sweep):
     prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose, hand_load_N=20.0),
                                    glenoid=anatomy.glenoid, disable=("SSP1", "SSP2"))
     crit = RatioCriterion(limits=tuple(0.5 * np.asarray(sd.forces.DEFAULT_LIMITS)))
-    short = sd.ASFEParameters(supplement_max=0.02)  # a ladder too short to reach the limit
-    thesis = sd.solve_forces(prob, "asfe", crit, params=sd.ASFEParameters(supplement_max=0.02, stabilise=False))
+    short = sd.ASFEParameters(supplement="ladder", supplement_max=0.02)  # a ladder too short to reach the limit
+    thesis = sd.solve_forces(prob, "asfe", crit, params=sd.ASFEParameters(supplement="ladder", supplement_max=0.02,
+                                                                          stabilise=False))
     s = sd.solve_forces(prob, "asfe", crit, params=short)
     assert thesis.status == "solved" and not thesis.stable  # the thesis's ladder alone
     assert s.status == "solved" and s.stable and s.detail("stabilised") == "cuff supplement only"
     # The supplement only adds to the cuff: no cuff segment below the ladder's last solution.
     rc = prob.rotator_cuff & prob.enabled
     assert np.all(s.forces_N[rc] >= thesis.forces_N[rc] - 1e-6 * prob.fmax_N[rc])
+
+
+@given(k=st.integers(1, 4), hand=st.floats(0.0, 40.0), scale=st.floats(0.3, 1.0))
+@settings(max_examples=8, deadline=None)
+def test_asfe_with_load_dependent_limits_is_stable_or_certified(anatomy, sweep, k, hand, scale):
+    """Limits falling with compression (the contact model's kind): stable, or a certificate over every
+    interval of the table (LPs), never balanced and unstable."""
+    from shoulder_drake.forces import LoadDependentRatioCriterion
+    from shoulder_drake.forces._asfe_completion import _stable_set_exists
+
+    prob = ForceProblem.from_paths(anatomy, sweep[k], arm_weight(sweep[k].pose, hand_load_N=hand),
+                                   glenoid=anatomy.glenoid, disable=("SSP1", "SSP2"))
+    base = scale * np.asarray(sd.forces.DEFAULT_LIMITS)
+    crit = LoadDependentRatioCriterion((50.0, 500.0, 2000.0), tuple(tuple(f * base) for f in (1.0, 0.7, 0.35)))
+    s = sd.solve_forces(prob, "asfe", crit)
+    assert s.status in ("solved", "infeasible"), s.status
+    if s.status == "solved":
+        assert s.stable
+    else:
+        assert not _stable_set_exists(prob, crit) and "certificate" in s.detail("stop_reason")

@@ -139,6 +139,7 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     x = np.array([-2e-5, 0.0])
     x_prev = None
     x_ok = x.copy()  # the last converged (z, w): a failed solve restarts from it, not from where it stopped
+    delta_ok = 0.0
     J = None
     best, best_delta, delta = 0.0, 0.0, 0.0
     while delta <= max_translation_m:
@@ -153,9 +154,19 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
             # finite-difference Jacobian.  Without it one failure poisoned
             # every later delta (a ratio of 0 at 50 N antero-superior).
             res = solve(delta, x_ok, None)
+        if not res.converged:
+            # Still astray (high compressions, where the head sinks half a
+            # millimetre into the cartilage): approach delta in four
+            # sub-steps from the last converged one.
+            y = x_ok
+            for frac in (0.25, 0.5, 0.75, 1.0):
+                res = solve(delta_ok + frac * (delta - delta_ok), y, None)
+                if not res.converged:
+                    break
+                y = res.x
         x, J, F = res.x, res.J, res.aux
         if res.converged:
-            x_ok = x.copy()
+            x_ok, delta_ok = x.copy(), delta
         else:  # carry nothing of a failed solve into the next delta
             x, J, x_last = x_ok.copy(), None, x_ok.copy()
         x_prev = x_last

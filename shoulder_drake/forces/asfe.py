@@ -92,12 +92,13 @@ Outer loops:
   an exact LP first asks whether any forces within 0..Fmax balance the
   load with a stable joint; if none do, the result is ``infeasible`` with
   that certificate (the balanced, unstable forces are kept for
-  inspection).  (With load-dependent limits the LP uses each direction's
-  largest limit, a cone holding every compression's; when the supplement
-  below then finds no stable forces and the cone of the limits at the
-  solution's own compression admits none either, the result is
-  ``infeasible`` too: the QP criteria's rule.)  Otherwise the rotator cuff
-  is supplemented, in one of two ways (``supplement``):
+  inspection).  With load-dependent limits (linear between tabulated
+  compressions) that is one LP per interval of the table, with the
+  compression held in the interval and each direction's larger limit at
+  its two ends: a cone holding every limit of the interval, so "none" is
+  still a certificate; an interval where that cone admits forces but the
+  one of the smaller limits does not is halved (at most 5 times).  Otherwise the rotator cuff is supplemented, in one
+  of two ways (``supplement``):
 
   - ``ladder`` (the thesis): every cuff segment starts from a ground-level
     force x * Fmax, x raised by ``supplement_step`` up to
@@ -144,7 +145,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ._asfe_completion import _Completer, _frozen_cone_empty, _stable_set_exists
+from ._asfe_completion import _Completer, _stable_set_exists
 from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
@@ -384,10 +385,6 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
             from ._asfe_completion import stabilise
 
             out = stabilise(problem, stability, F_best, rc)
-            if out is None and _frozen_cone_empty(problem, stability, F_best):
-                certificate = ("no forces within 0..Fmax balance the load inside the stability cone of the limits "
-                               "at this solution's compression (LP certificate; the limits fall with compression, "
-                               "so a stable set would have to press less)")
             if out is not None:
                 moved = float(np.linalg.norm((out[0] - F_best) / np.where(problem.fmax_N > 0, problem.fmax_N, 1.0)))
                 # As a ground level: the cuff's added force over the cuff's capacity (x for a uniform level).

@@ -163,10 +163,24 @@ def _validate(anatomy: Anatomy, elevations_rad, method, *, load, hand_load_N, di
                   processes=positive_int("processes", processes))
 
 
+#: The limit of a direction whose stability ratio the contact model could not measure at a compression
+#: (no converged seat with positive shear: at 3600 N the head sinks through most of the cartilage and the
+#: contact force cannot reach the compression once it slides 0.5 mm superiorly).  Such a direction resists
+#: (next to) no shear there: a conservative reading, logged, never a crash on a zero limit.
+UNMEASURED_LIMIT = 1e-3
+
+
 def _criterion(compressions: Sequence[float], table, margin: float) -> LoadDependentRatioCriterion:
-    return LoadDependentRatioCriterion(
-        tuple(compressions), tuple(tuple(margin * r for r in row.limits) for row in table),
-        name=f"ratio (contact model, load-dependent, x{margin:g})")
+    rows = []
+    for c, row in zip(compressions, table):
+        lim = [margin * r for r in row.limits]
+        bad = [name for name, v in zip(row.names, lim) if not v > UNMEASURED_LIMIT]
+        if bad:
+            log.warning("stability ratio not measurable at %g N compression (%s): limit %g used there",
+                        c, ", ".join(bad), UNMEASURED_LIMIT)
+        rows.append(tuple(max(v, UNMEASURED_LIMIT) for v in lim))
+    return LoadDependentRatioCriterion(tuple(compressions), tuple(rows),
+                                       name=f"ratio (contact model, load-dependent, x{margin:g})")
 
 
 def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: list, compressions: list[float],

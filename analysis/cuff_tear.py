@@ -15,7 +15,7 @@ hand and the contact model's stability limits enforced (as the main job):
 
 Writes into ``--out`` (default ``analysis/figures/cuff_tear``):
 ``cuff_tear.csv`` (one row per condition, method, pose),
-``cuff_tear.png`` and ``cuff_tear_summary.json``; prints a table at 45 deg.
+``cuff_tear.png`` and ``cuff_tear_summary.json``; prints a table at 45 deg (or the grid's nearest pose).
 """
 
 from __future__ import annotations
@@ -85,11 +85,13 @@ def main(argv=None) -> int:
         w = csv.writer(fh)
         w.writerow(cols)
         w.writerows(table)
+    # The table's pose: 45 deg, or the grid's nearest (40 with 10 deg steps).
+    e45 = min({float(row[2]) for row in table}, key=lambda e: (abs(e - 45.0), e))
     summary = {"hand_load_N": args.hand_load_N, "conditions": {c: list(d) for c, d in CONDITIONS.items()},
                "stability": "ratio (the contact model's limits x 0.95)", "version": sd.__version__,
                "capacity_rule": "largest weight in the hand (N, along gravity, on top of the arm weight) with a "
                                 "balanced and stable solution; bisection to 1 N in [0, max_load_N]",
-               "at_45_deg": [dict(zip(cols, row)) for row in table if float(row[2]) == 45.0]}
+               "at_deg": e45, "at_45_deg": [dict(zip(cols, row)) for row in table if float(row[2]) == e45]}
     (out / "cuff_tear_summary.json").write_text(dumps(summary) + "\n")
 
     fig, axes = plt.subplots(2, 2, figsize=(13, 9))
@@ -136,7 +138,7 @@ def main(argv=None) -> int:
     print(f"{'condition':36s} {'method':16s} {'status':10s} {'stable':6s} {'%BW':>6s} {'SR/lim':>7s} {'max hand N':>10s}"
           "  takes over")
     for row in table:
-        if float(row[2]) == 45.0:
+        if float(row[2]) == e45:
             print(f"{row[0]:36s} {row[1]:16s} {row[3]:10s} {str(row[4]):6s} {row[6]:>6s} "
                   f"{float(row[7]) / max(float(row[8]), 1e-9):7.2f} {row[11]:>10s}  {row[10]}")
     return 0

@@ -339,7 +339,11 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
         ``completion_fraction`` (share of the moment the completion balanced
         in the kept run; 0 when its loop converged) and, when the supplement
         was refined between two levels, ``supplement_levels`` (the two) and
-        ``supplement_mixture``.
+        ``supplement_mixture``; when the nearest stable forces were taken,
+        ``stabilised`` (``cuff supplement only`` or ``all segments``) and
+        ``stabilise_shift``.  ``infeasible`` with a stability criterion and
+        a balanced solution: ``stop_reason`` names the LP certificate that
+        no stable balanced forces exist (the forces are the unstable ones).
     """
     p = params or ASFEParameters()
     if not isinstance(p, ASFEParameters):

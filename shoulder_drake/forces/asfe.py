@@ -83,8 +83,9 @@ Outer loops:
   the converged run with the smallest joint resultant R = |sum F_i u_i +
   F_ext|.  *Choice*: a soft minimum, the mean of the converged runs'
   forces weighted by exp(-(R_t - R_min) / (``threshold_blend`` R_min))
-  (5 %: runs within a few per cent of the smallest count, the others
-  vanish).  Every run is balanced, so every mixture is, and its resultant
+  (15 %: runs within ten per cent or so of the smallest count, the others
+  vanish; 5 % left two more segment-force jumps in the 2 deg study, 20-30 %
+  no fewer).  Every run is balanced, so every mixture is, and its resultant
   is at most the weighted mean of theirs.  The hard minimum switched
   between two thresholds' patterns of similar resultant from one pose to
   the next.  ``threshold`` in ``details`` is the smallest run's.
@@ -194,7 +195,7 @@ class ASFEParameters:
     supplement_max: float = 0.5
     completion: bool = True
     stabilise: bool = True
-    threshold_blend: float = 0.05
+    threshold_blend: float = 0.15
     supplement: str = "nearest"
 
     def __post_init__(self) -> None:

@@ -197,7 +197,7 @@ def test_asfe_with_load_dependent_limits_is_stable_or_certified(anatomy, sweep, 
     """Limits falling with compression (the contact model's kind): stable, or a certificate over every
     interval of the table (LPs), never balanced and unstable."""
     from shoulder_drake.forces import LoadDependentRatioCriterion
-    from shoulder_drake.forces._asfe_completion import _stable_set_exists
+    from shoulder_drake.forces._stable_set import stable_set_exists
 
     prob = ForceProblem.from_paths(anatomy, sweep[k], arm_weight(sweep[k].pose, hand_load_N=hand),
                                    glenoid=anatomy.glenoid, disable=("SSP1", "SSP2"))
@@ -208,4 +208,4 @@ def test_asfe_with_load_dependent_limits_is_stable_or_certified(anatomy, sweep, 
     if s.status == "solved":
         assert s.stable
     else:
-        assert not _stable_set_exists(prob, crit) and "certificate" in s.detail("stop_reason")
+        assert not stable_set_exists(prob, crit) and "certificate" in s.detail("stop_reason")

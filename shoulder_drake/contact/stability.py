@@ -147,20 +147,18 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
         if x_prev is not None:  # secant predictor along the path: saves Newton steps
             x = x + (x - x_prev)
         res = solve(delta, x, J)
-        if not res.converged:
-            # A stale Broyden Jacobian or a predictor past a kink (the head
-            # leaving the cartilage for the labrum) sent Newton astray; one
-            # more try from the last converged point with a fresh
-            # finite-difference Jacobian.  Without it one failure poisoned
-            # every later delta (a ratio of 0 at 50 N antero-superior).
-            res = solve(delta, x_ok, None)
-        if not res.converged:
-            # Still astray (high compressions, where the head sinks half a
-            # millimetre into the cartilage): approach delta in four
-            # sub-steps from the last converged one.
+        # A stale Broyden Jacobian or a predictor past a kink (the head
+        # leaving the cartilage for the labrum) sends Newton astray, and one
+        # failure used to poison every later delta (a ratio of 0 at 50 N
+        # antero-superior).  Retry from the last converged point with fresh
+        # finite-difference Jacobians: in one step, then in four sub-steps
+        # (high compressions, where the head sinks half a millimetre in).
+        for fracs in ((1.0,), (0.25, 0.5, 0.75, 1.0)):
+            if res.converged:
+                break
             y = x_ok
-            for frac in (0.25, 0.5, 0.75, 1.0):
-                res = solve(delta_ok + frac * (delta - delta_ok), y, None)
+            for frac in fracs:
+                res = solve(delta_ok + frac * (delta - delta_ok) if frac < 1.0 else delta, y, None)
                 if not res.converged:
                     break
                 y = res.x

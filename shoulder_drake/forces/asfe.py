@@ -146,7 +146,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ._asfe_completion import _Completer, _stable_set_exists
+from ._asfe_completion import _Completer
+from ._stable_set import stable_set_exists
 from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
@@ -298,7 +299,7 @@ def _sweep(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters, completer: 
     ok = np.array([st == "converged" for st in runs.status])
     if not ok.any():
         return None, runs, None
-    R = np.linalg.norm(runs.forces @ problem.lines_of_action + problem.external_force_J_N, axis=1)
+    R = np.linalg.norm(problem.joint_reaction_J_N(runs.forces), axis=1)
     R = np.where(ok, R, np.inf)
     best = int(np.argmin(R))
     if p.threshold_blend <= 0:
@@ -362,7 +363,7 @@ def solve_asfe(problem: ForceProblem, stability=None, params: ASFEParameters | N
     if best is not None and stability is not None and problem.glenoid is not None and rc.any():
         ev = stability.evaluate(problem.glenoid, problem.joint_reaction_J_N(F_best))
         n_steps = int(round(p.supplement_max / p.supplement_step))
-        if not ev.stable and not _stable_set_exists(problem, stability):
+        if not ev.stable and not stable_set_exists(problem, stability):
             n_steps, certificate = 0, ("no forces within 0..Fmax balance the load with a stable joint "
                                        "(LP certificate)")
         if p.supplement == "nearest":

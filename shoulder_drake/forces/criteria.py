@@ -220,18 +220,18 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
 
 
 def balance_feasible(problem: ForceProblem, stability=None) -> bool:
-    """Can any forces 0 <= F <= Fmax balance the external moment (and, given a ratio or geometric
-    criterion, keep the joint reaction inside its cone)?  An exact LP, HiGHS."""
+    """Can any forces 0 <= F <= Fmax balance the external moment (and, given a stability criterion,
+    keep the joint reaction within its limits)?  Exact LPs, HiGHS; with a criterion see
+    :mod:`._stable_set` (a load-dependent one is searched over compression)."""
+    if stability is not None:
+        from ._stable_set import stable_set_exists
+
+        return stable_set_exists(problem, stability)
     from scipy.optimize import linprog
 
     fmax = np.where(problem.enabled, problem.fmax_N, 0.0)
-    A_ub = b_ub = None
-    if stability is not None:
-        A_ub, b_ub = _stability_rows(problem, stability)
-        norm = np.maximum(np.linalg.norm(A_ub, axis=1), 1e-12)
-        A_ub, b_ub = A_ub / norm[:, None], b_ub / norm
-    res = linprog(np.zeros(problem.n), A_ub=A_ub, b_ub=b_ub, A_eq=problem.moment_arms_m.T,
-                  b_eq=-problem.external_moment_Nm, bounds=list(zip(np.zeros(problem.n), fmax)), method="highs")
+    res = linprog(np.zeros(problem.n), A_eq=problem.moment_arms_m.T, b_eq=-problem.external_moment_Nm,
+                  bounds=list(zip(np.zeros(problem.n), fmax)), method="highs")
     return res.status == 0
 
 

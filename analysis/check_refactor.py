@@ -30,10 +30,12 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
 REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
-REFERENCE_NOTE = ("issue 13 (session 5): ASFE's nearest-stable cuff supplement, soft minimum over thresholds and 3 mm "
-                  "role band, on top of session 4's graded roles, stall rule, completion; min-max-stress's tie-break; "
-                  "sum-activation3 (54 rows: 6 methods x 9 poses). Written with drake 1.51.1, numpy 2.4.6, libigl "
-                  "2.6.3, trimesh 5.2.5, after the stability-ratio restart fix (TABLE_VERSION 5).")
+REFERENCE_NOTE = ("issue 13 (session 6): min-max-stress's LP solved exactly (HiGHS) and its ties broken within 1 % of the "
+                  "maximum stress at every pose (it was 0.1 %, or 1 % where OSQP failed); only its 9 rows moved. "
+                  "Session 5: ASFE's nearest-stable cuff supplement, soft minimum over thresholds and 3 mm role band, "
+                  "on top of session 4's graded roles, stall rule, completion; sum-activation3 (54 rows: 6 methods x "
+                  "9 poses). Written with drake 1.51.1, numpy 2.4.6, libigl 2.6.3, trimesh 5.2.5, after the "
+                  "stability-ratio restart fix (TABLE_VERSION 5).")
 
 
 def read_table(path: Path) -> list[dict[str, str]]:

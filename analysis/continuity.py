@@ -5,6 +5,10 @@ Runs the integrated study (``shoulder_drake.elevation_study``) at every
 lists each jump between neighbouring poses -- a reaction change above 15 %
 of the larger reaction (or 40 N), or a segment force change above 10 % of
 its Fmax -- with its causes (:func:`shoulder_drake.studies.continuity.find_jumps`).
+Each jump's interval is then resampled in ``--substeps`` steps
+(:func:`~shoulder_drake.studies.continuity.refine_jumps`): a change that no
+sub-step carries more than half of is a steep slope, ``continuous when
+refined``, not a discontinuity; ``refined_share`` in the CSV is that share.
 
 Writes into ``--out`` (default ``analysis/figures/continuity``):
 ``continuity.png`` (joint reaction by method with the jumps marked, ASFE's
@@ -25,7 +29,7 @@ import numpy as np
 import shoulder_drake as sd
 from _plotting import parser, plt
 from shoulder_drake._json import dumps
-from shoulder_drake.studies.continuity import REAL_CAUSES, find_jumps
+from shoulder_drake.studies.continuity import CONTINUOUS, REAL_CAUSES, REFINED_SHARE_MAX, find_jumps, refine_jumps
 
 
 def main(argv=None) -> int:
@@ -34,6 +38,9 @@ def main(argv=None) -> int:
     ap.add_argument("--step-deg", type=float, default=1.0, metavar="DEG", help="pose step (default 1)")
     ap.add_argument("--max-deg", type=float, default=90.0, metavar="DEG", help="last elevation (default 90)")
     ap.add_argument("--hand-load-N", type=float, default=0.0, metavar="N", help="weight in the hand (default 0)")
+    ap.add_argument("--substeps", type=int, default=4, metavar="N",
+                    help="resample each jump's interval in N sub-steps, 3 levels deep, to tell a steep slope "
+                         "from a discontinuity (default 4; 0: do not)")
     ap.add_argument("--disable", default="", help="segments or muscles that cannot act (e.g. supraspinatus)")
     args = ap.parse_args(argv)
     from pathlib import Path
@@ -47,18 +54,27 @@ def main(argv=None) -> int:
     (out / "elevation.csv").replace(out / "continuity_rows.csv")
     (out / "elevation.json").replace(out / "continuity_rows.json")
     jumps = find_jumps(st)
+    if args.substeps and jumps:
+        # Resample every jump's interval: a steep slope spreads over the sub-steps, a discontinuity does not.
+        def resample(methods, elevations_rad):
+            return sd.elevation_study(a, elevations_rad, methods, hand_load_N=args.hand_load_N, disable=args.disable)
+
+        jumps = refine_jumps(jumps, resample, substeps=args.substeps)
     cols = ["method", "from_deg", "to_deg", "reaction_from_N", "reaction_to_N", "reaction_jump", "segment",
-            "segment_change_fraction_of_fmax", "causes", "real_discontinuity"]
+            "segment_change_fraction_of_fmax", "causes", "refined_share", "explained"]
     with open(out / "continuity_jumps.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for j in jumps:
             w.writerow([j.method, f"{math.degrees(j.elevation_from_rad):g}", f"{math.degrees(j.elevation_to_rad):g}",
                         f"{j.joint_reaction_from_N:.1f}", f"{j.joint_reaction_to_N:.1f}", j.reaction_jump, j.segment,
-                        f"{j.segment_change_fraction:.3f}", "; ".join(j.causes), j.explained])
+                        f"{j.segment_change_fraction:.3f}", "; ".join(j.causes),
+                        "" if j.refined_share is None else f"{j.refined_share:.3f}", j.explained])
     summary = {"step_deg": args.step_deg, "hand_load_N": args.hand_load_N, "disable": args.disable,
                "rule": "jump: |dR| > max(0.15 max(R), 40 N) or |dF_i| > 0.10 Fmax_i between neighbouring poses",
-               "real_causes": list(REAL_CAUSES), "version": sd.__version__, "anatomy": a.identifier, "methods": {}}
+               "real_causes": list(REAL_CAUSES), "substeps": args.substeps,
+               "continuous_when_refined": f"{CONTINUOUS!r}: no sub-step carries more than {REFINED_SHARE_MAX:g} "
+                                          "of the change (a steep slope, not a discontinuity)", "version": sd.__version__, "anatomy": a.identifier, "methods": {}}
     lines = [f"{'method':16s} {'jumps':>5s} {'unexplained by the model':>25s}  largest reaction jump"]
     for m in sd.METHODS:
         rows = st.method_rows(m)
@@ -70,6 +86,7 @@ def main(argv=None) -> int:
         statuses = Counter(r.force_status for r in rows)
         summary["methods"][m] = {
             "jumps": len(js), "jumps_not_explained_by_the_model": sum(not j.explained for j in js),
+            "continuous_when_refined": sum(CONTINUOUS in j.causes for j in js),
             "largest_reaction_jump_N": float(dR[k]), "at_deg": [float(np.degrees(rows[k].elevation_rad)),
                                                                  float(np.degrees(rows[k + 1].elevation_rad))],
             "largest_reaction_jump_causes": list(big.causes) if big else ["below the jump limit"],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shoulder_drake.studies.continuity import REAL_CAUSES, find_jumps
+from shoulder_drake.studies.continuity import CONTINUOUS, REAL_CAUSES, REFINED_SHARE_MAX, find_jumps, refine_jumps
 from shoulder_drake.studies.results import ElevationStudy, StudyRow
 
 FMAX = (100.0, 100.0)
@@ -18,8 +18,9 @@ class _Sol:
         return self._d.get(key, default)
 
 
-def _row(method, k, forces, R, *, supplement=0.0, ratio=0.1, limit=0.5):
-    return StudyRow(method=method, elevation_rad=np.radians(2.0 * k), force_status="solved", forces_N=tuple(forces),
+def _row(method, k, forces, R, *, supplement=0.0, ratio=0.1, limit=0.5, elevation_deg=None):
+    e = 2.0 * k if elevation_deg is None else elevation_deg
+    return StudyRow(method=method, elevation_rad=np.radians(e), force_status="solved", forces_N=tuple(forces),
                     joint_reaction_N=R, body_weight_N=700.0, compression_N=R, shear_N=0.0, superior_shear_N=0.0,
                     anterior_shear_N=0.0, stability_ratio=ratio, stability_limit=limit, stable=True,
                     rc_supplement_fraction=supplement, equilibrium_status="converged", translation_superior_m=0.0,
@@ -72,3 +73,71 @@ def test_limits_are_the_issue_rule():
     over = [_row("sum-force2", 0, (10, 20), 30.0), _row("sum-force2", 1, (20.1, 20), 71.0)]
     (j,) = find_jumps(_study(over))
     assert j.reaction_jump
+
+
+class _Paths:
+    """Just what the continuity check reads of a pose's MusclePaths."""
+
+    def __init__(self, events):
+        self.ids, self._e = ("A", "B"), events
+
+    def __getitem__(self, i):
+        return type("P", (), {"route_event": self._e.get(i, "")})()
+
+
+def _resampler(profile, calls, route_at_deg=None):
+    """resample(methods, elevations) from profile(e_deg) -> (forces, R); records the elevations asked for."""
+    def resample(methods, el):
+        calls.append(np.degrees(el))
+        rows = [_row(m, 0, *profile(np.degrees(e)), elevation_deg=np.degrees(e)) for m in methods for e in el]
+        paths = ()
+        if route_at_deg is not None:  # the wrapper's flag sits on the first pose past the switch
+            past = [e for e in np.degrees(el) if e > route_at_deg]
+            paths = tuple(_Paths({"A": "route_change"} if past and e == min(past) else {}) for e in np.degrees(el))
+        return ElevationStudy(ids=("A", "B"), rows=tuple(rows), moment_arms_m=np.zeros((len(el), 2, 3)),
+                              fmax_N=FMAX, solutions=(), paths=paths)
+    return resample
+
+
+def _coarse(profile):
+    rows = [_row("sum-force2", 0, *profile(e), elevation_deg=e) for e in (2.0, 4.0)]
+    (j,) = find_jumps(_study(rows))
+    assert j.causes == ("unexplained",)
+    return j
+
+
+def test_a_steep_slope_is_continuous_when_refined():
+    def ramp(e):  # 15 N per degree: 30 % of Fmax over the 2 deg step
+        return (10.0 + 15.0 * (e - 2.0), 20.0), 100.0
+    calls = []
+    (j,) = refine_jumps([_coarse(ramp)], _resampler(ramp, calls))
+    assert j.causes == (CONTINUOUS,) and j.explained
+    assert abs(j.refined_share - 0.25) < 1e-9 and len(calls) == 1  # an even spread, resolved at the first level
+
+
+def test_a_step_stays_a_jump_at_every_level():
+    def step(e):
+        return ((10.0 if e < 2.9 else 40.0), 20.0), 100.0
+    calls = []
+    (j,) = refine_jumps([_coarse(step)], _resampler(step, calls), depth=3)
+    assert j.causes == ("unexplained",) and not j.explained and j.refined_share > 0.99
+    assert len(calls) == 3 and np.ptp(calls[-1]) <= 2.0 / 16 + 1e-9  # followed into a 1/16 of the step
+    assert calls[-1].min() < 2.9 < calls[-1].max()
+
+
+def test_a_step_on_a_wrapper_route_change_is_named():
+    def step(e):
+        return ((10.0 if e < 2.9 else 40.0), 20.0), 100.0
+    (j,) = refine_jumps([_coarse(step)], _resampler(step, [], route_at_deg=2.9))
+    assert "route change" in j.causes and j.explained and j.refined_share > REFINED_SHARE_MAX
+
+
+def test_a_steep_part_inside_the_step_is_followed():
+    # 30 of the 42 N within 0.1 deg: continuous, resolved only at the third level (sub-steps of 0.03 deg).
+    def knee(e):
+        return (10.0 + 6.0 * (e - 2.0) + 30.0 * np.clip((e - 2.9) / 0.1, 0.0, 1.0), 20.0), 100.0
+    calls = []
+    (j,) = refine_jumps([_coarse(knee)], _resampler(knee, calls))
+    assert j.causes == (CONTINUOUS,) and len(calls) == 3 and j.refined_share <= REFINED_SHARE_MAX
+    (j,) = refine_jumps([_coarse(knee)], _resampler(knee, []), depth=2)  # not resolved two levels deep
+    assert j.causes == ("unexplained",) and j.refined_share > REFINED_SHARE_MAX

@@ -15,6 +15,7 @@ from shoulder_drake.forces import (
     DEFAULT_LIMITS, METHODS, QP_METHODS, ForceProblem, GeometricCriterion, RatioCriterion, arm_weight, solve_asfe,
     force_at, solve_forces, solve_qp, tangential_load, torque,
 )
+from shoulder_drake.forces.criteria import MIN_MAX_SLACK
 
 POSE = sd.Pose(0.0, np.radians(30.0), 0.0)
 
@@ -55,11 +56,21 @@ def test_closed_form_min_max_stress():
     s = solve_qp(planar(R2, A2, MOM), "min-max-stress")
     expected = A2 * MOM / (R2 @ A2)  # equal stress
     assert s.status == "solved"
-    # The tie-breaking stage may use 0.1 % of stress above the optimum (criteria docstring).
-    assert np.max(s.forces_N / A2) <= (MOM / (R2 @ A2)) * (1 + 1e-3 + 1e-9)
-    assert np.allclose(s.forces_N, expected, rtol=1e-2) and s.relative_residual() <= 1e-6
-    # ... and spends it on the least sum (F/Fmax)^2, which the exact equal-stress forces do not minimise.
+    # The tie-breaking stage may use MIN_MAX_SLACK of stress above the optimum (criteria docstring).
+    assert np.max(s.forces_N / A2) <= (MOM / (R2 @ A2)) * (1 + MIN_MAX_SLACK + 1e-9)
+    assert s.relative_residual() <= 1e-6
+    # Closed form of the tie-break: the least-activation forces (F ~ r Fmax^2) stress one muscle beyond the cap,
+    # so that one sits on it and the other carries the rest of the moment.
     fmax = 0.8e6 * A2
+    least = MOM * R2 * fmax ** 2 / (R2 ** 2 @ fmax ** 2)
+    j = int(np.argmax(least / A2))
+    cap = (1 + MIN_MAX_SLACK) * MOM / (R2 @ A2)
+    F = np.empty(2)
+    F[j] = cap * A2[j]
+    F[1 - j] = (MOM - R2[j] * F[j]) / R2[1 - j]
+    assert np.allclose(s.forces_N, F, rtol=1e-6)
+    assert s.detail("max_stress_Pa") == pytest.approx(MOM / (R2 @ A2), rel=1e-9)  # the LP's optimum, exact
+    # ... and spends it on the least sum (F/Fmax)^2, which the exact equal-stress forces do not minimise.
     assert np.sum((s.forces_N / fmax) ** 2) <= np.sum((expected / fmax) ** 2)
     assert s.detail("tie_break").startswith("least sum")
 

@@ -6,15 +6,17 @@ sum F_i m_i + M_ext = 0.  Objectives (all scaled so the Hessian is O(1)):
 * ``sum-force2``       sum F_i^2
 * ``sum-stress2``      sum (F_i / PCSA_i)^2
 * ``sum-activation2``  sum (F_i / Fmax_i)^2
-* ``min-max-stress``   min t subject to F_i / PCSA_i <= t (epigraph), with a
-  1e-6 sum (F/Fmax)^2 term that keeps OSQP's Hessian positive definite;
-  then, among the forces within that maximum stress, the least
-  sum (F/Fmax)^2 (a second QP): the LP's optimum is not unique, and the
-  pick among its optima jumped between neighbouring poses.
-  OSQP is a first-order method and often stops at its iteration limit on
-  this LP (measured: 2 of 4 worked loads unconstrained, all with the
-  stability rows); when it does, the same LP is solved by HiGHS
-  (scipy.optimize.linprog) and ``details["solver"]`` says so.
+* ``min-max-stress``   min t subject to F_i / PCSA_i <= t (epigraph), an LP
+  solved exactly by HiGHS (scipy.optimize.linprog; OSQP, a first-order
+  method, stopped at its iteration limit on it at most poses); then, among
+  the forces within ``MIN_MAX_SLACK`` (1 %) of that maximum stress, the
+  least sum (F/Fmax)^2 (a QP, OSQP): the LP's optimum is not unique, and
+  the pick among its optima jumped between neighbouring poses.  *Choice*:
+  one slack at every pose.  Within 0.1 % OSQP failed at some poses and
+  the fallback to 1 % at those alone was itself a jump (up to 97 N of
+  reaction between 21.5 and 22 deg); the tie-break is continuous in the
+  pose only if the same slack is used throughout.  If the 1 % QP fails,
+  5 % is tried and ``details["tie_break"]`` says which held.
 
 Optional stability constraints keep the joint reaction in a polyhedral
 cone: with compression C(F) = -n . R(F) and shear S(F) = (s . R, a . R),
@@ -42,6 +44,8 @@ from .stability import GeometricCriterion, RatioCriterion
 QP_METHODS = ("sum-force2", "sum-stress2", "sum-activation2", "min-max-stress")
 #: Convex criteria that are not QPs, solved from the sum-activation2 solution (:mod:`.polynomial`).
 NLP_METHODS = ("sum-activation3",)
+#: Relative slack on the min-max stress within which ``min-max-stress`` breaks ties (module docstring).
+MIN_MAX_SLACK = 1e-2
 
 _SETTINGS = dict(verbose=False, eps_abs=1e-9, eps_rel=1e-9, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
                  polishing=True, max_iter=20000, polish_refine_iter=10)
@@ -161,62 +165,57 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
         lo.append(np.full(len(G), -np.inf))
         hi.append(g0)
     if method == "min-max-stress":
-        ref = pcsa.mean()
-        n_var = K + 1
-        P = sp.diags(np.r_[1e-6 * 2.0 * w, 0.0], format="csc")
-        q = np.r_[np.zeros(K), 1.0]
-        rows = [np.c_[r, np.zeros(len(r))] for r in rows]
-        # x_i * ref / pcsa_i - t <= 0  (t = max stress * ref / scale)
-        rows.append(np.c_[np.diag(ref / pcsa), -np.ones(K)])
-        lo.append(np.full(K, -np.inf))
-        hi.append(np.zeros(K))
+        return _solve_min_max(problem, stability, scale, fmax, pcsa, stab, en, t0)
     A = sp.csc_matrix(np.vstack(rows))
     solver = osqp.OSQP()
-    settings = dict(_SETTINGS, max_iter=4000) if method == "min-max-stress" else _SETTINGS
+    settings = _SETTINGS
     if stress_cap_Pa is not None:  # many bounds active at once: OSQP needs far more iterations there
         settings = dict(_SETTINGS, max_iter=200000, eps_abs=1e-8, eps_rel=1e-8)
     solver.setup(P, q, A, np.concatenate(lo), np.concatenate(hi), **settings)
     res = solver.solve(raise_error=False)
     status_val = res.info.status_val
     x = res.x[:K] if res.x is not None else np.zeros(K)
-    used = "osqp"
-    if method == "min-max-stress" and status_val != osqp.SolverStatus.OSQP_SOLVED:
-        x_lp, lp_status = _min_max_lp(problem, scale, fmax, pcsa, stab)
-        used = f"highs (osqp: {res.info.status})"
-        if x_lp is not None:
-            x, status_val = x_lp, osqp.SolverStatus.OSQP_SOLVED
-        elif lp_status == "infeasible":
-            status_val = osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE
     if status_val in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
         status, F = "infeasible", np.zeros(K)
     elif status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(x)):
         F = np.clip(x * scale, 0.0, fmax)
-        # Relative to the larger of the external and the muscles' own moments:
-        # with the arm hanging M_ext is 0 and the cone alone calls for forces.
-        ref = max(float(np.linalg.norm(problem.external_moment_Nm)),
-                  float(np.linalg.norm(F @ np.abs(problem.moment_arms_m))))
-        status = "optimal" if np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6) else "not_converged"
+        status = "optimal" if _balanced(problem, F) else "not_converged"
     else:
         status = "not_converged"
         F = np.clip(np.nan_to_num(x) * scale, 0.0, fmax)
-    extra = {}
-    if method == "min-max-stress" and status == "optimal":
-        # The min-max optimum fixes only the largest stress; the other forces are free within it, and the
-        # solver's pick among them jumped between neighbouring poses.  Tie-break: the least sum (F/Fmax)^2
-        # with every stress within the optimum (+0.1 %, or +1 % where OSQP cannot meet the tighter cap),
-        # a unique and continuous choice.
-        cap = float(np.max(np.where(en, F / pcsa, 0.0)))
-        for slack in (1e-3, 1e-2):
-            second = _solve_qp(problem, "sum-activation2", stability, stress_cap_Pa=cap * (1 + slack) + 1e-9)
-            if second.status == "solved":
-                F = second.forces_N
-                extra = dict(tie_break=f"least sum (F/Fmax)^2 within the min-max stress +{100 * slack:g} %")
-                break
-        else:
-            extra = dict(tie_break="none: the second stage did not solve")
     return make_solution(problem, method, status, F, stability, time.perf_counter() - t0,
-                         solver=used, solver_status=res.info.status, iterations=int(res.info.iter),
-                         polish=int(res.info.status_polish), **extra)
+                         solver="osqp", solver_status=res.info.status, iterations=int(res.info.iter),
+                         polish=int(res.info.status_polish))
+
+
+def _balanced(problem: ForceProblem, F: np.ndarray) -> bool:
+    """Moment residual within 0.1 % of the larger of the external and the muscles' own moments
+    (with the arm hanging M_ext is 0 and the cone alone calls for forces)."""
+    ref = max(float(np.linalg.norm(problem.external_moment_Nm)),
+              float(np.linalg.norm(F @ np.abs(problem.moment_arms_m))))
+    return bool(np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6))
+
+
+def _solve_min_max(problem: ForceProblem, stability, scale, fmax, pcsa, stab, en, t0) -> ForceSolution:
+    """min-max-stress: the exact LP, then the tie-break QP within MIN_MAX_SLACK (module docstring)."""
+    K = problem.n
+    x_lp, lp_status = _min_max_lp(problem, scale, fmax, pcsa, stab)
+    if x_lp is None:
+        status = "infeasible" if lp_status == "infeasible" else "not_converged"
+        return make_solution(problem, "min-max-stress", status, np.zeros(K), stability, time.perf_counter() - t0,
+                             solver="highs", solver_status=lp_status)
+    F = np.clip(x_lp * scale, 0.0, fmax)
+    cap = float(np.max(np.where(en, F / pcsa, 0.0)))
+    extra = dict(tie_break="none: the second stage did not solve", max_stress_Pa=cap)
+    for slack in (MIN_MAX_SLACK, 5 * MIN_MAX_SLACK):
+        second = _solve_qp(problem, "sum-activation2", stability, stress_cap_Pa=cap * (1 + slack) + 1e-9)
+        if second.status == "solved":
+            F = second.forces_N
+            extra["tie_break"] = f"least sum (F/Fmax)^2 within the min-max stress +{100 * slack:g} %"
+            break
+    status = "optimal" if _balanced(problem, F) else "not_converged"
+    return make_solution(problem, "min-max-stress", status, F, stability, time.perf_counter() - t0,
+                         solver="highs + osqp", solver_status=lp_status, **extra)
 
 
 def balance_feasible(problem: ForceProblem, stability=None) -> bool:

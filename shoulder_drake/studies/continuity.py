@@ -8,7 +8,9 @@ segment force by more than ``force_fraction`` of its Fmax.  Each jump is
 given every cause found in the data:
 
 * ``route change`` -- a loaded segment's moment arm moves by more than
-  ``route_jump_m`` between the poses (the wrapping took another route);
+  ``route_jump_m`` between the poses, or the wrapper flagged its path with
+  a route change there (``MusclePath.route_event``): the wrapping took
+  another route;
 * ``saturation`` -- a segment reaches Fmax at one pose and not the other;
 * ``stability limit`` -- the stability limit binds at one pose and not the
   other (a QP's reaction on its limit, to 0.5 %; ASFE's cuff supplement
@@ -21,19 +23,39 @@ given every cause found in the data:
 
 The first three are real discontinuities of the mechanics; the others are
 the force method's, and a jump with none of these causes is ``unexplained``.
+
+A change larger than the limits need not be a discontinuity: a reaction
+that rises 27 N per degree is flagged at a 2 deg step.  :func:`refine_jumps`
+resamples each jump's interval (4 sub-steps by default) and measures, for
+the reaction and for every segment over its limit, the largest share of
+the change that one sub-step carries; where that exceeds
+``REFINED_SHARE_MAX`` (one half, twice the share of an even spread over 4
+sub-steps) it follows the quantity into that sub-step and resamples again,
+up to 3 levels (2 deg -> 0.03 deg).  A discontinuity keeps (nearly) all of
+its change in one sub-step at every level; a continuous change spreads.
+A jump whose every quantity spreads gets the cause ``continuous when
+refined`` and counts as explained: a steep slope, listed with its share.
+A change still in one sub-step at the last level, where the wrapper flags
+a loaded segment's route change, gets ``route change``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .._repr import summary_repr
+from ..errors import InputError
 from .results import ElevationStudy
 
 #: Causes that are discontinuities of the model itself, not of a force algorithm.
 REAL_CAUSES = ("route change", "saturation", "stability limit")
+#: Cause given by :func:`refine_jumps` to a change that spreads over the sub-steps (module docstring).
+CONTINUOUS = "continuous when refined"
+#: Largest share of a jump's change one sub-step may carry for the jump to count as continuous.
+REFINED_SHARE_MAX = 0.5
 
 
 @dataclass(frozen=True, kw_only=True, repr=False)
@@ -53,6 +75,9 @@ class Jump:
         That change over its Fmax.
     causes : tuple of str
         Causes found (module docstring); ``("unexplained",)`` if none.
+    refined_share : float or None
+        Largest share of the change carried by one sub-step when the interval
+        was resampled (:func:`refine_jumps`); None if it was not.
     """
 
     method: str
@@ -64,13 +89,15 @@ class Jump:
     segment: str
     segment_change_fraction: float
     causes: tuple[str, ...]
+    refined_share: float | None = None
 
     __repr__ = summary_repr
 
     @property
     def explained(self) -> bool:
-        """True when a real discontinuity of the model (:data:`REAL_CAUSES`) is among the causes."""
-        return any(c in REAL_CAUSES for c in self.causes)
+        """True when a real discontinuity of the model (:data:`REAL_CAUSES`) is among the causes, or the
+        change is continuous when refined (:func:`refine_jumps`)."""
+        return any(c in REAL_CAUSES or c == CONTINUOUS for c in self.causes)
 
 
 def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reaction_floor_N: float = 40.0,
@@ -108,7 +135,8 @@ def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reacti
                 continue
             causes = []
             loaded = (Fa > 1.0) | (Fb > 1.0)
-            if np.any(loaded & (np.abs(M[k] - M[k - 1]).max(axis=1) > route_jump_m)):
+            if np.any(loaded & (np.abs(M[k] - M[k - 1]).max(axis=1) > route_jump_m)) or \
+                    _wrapper_route_change(study, k, loaded):
                 causes.append("route change")
             sat_a, sat_b = Fa >= 0.999 * fmax, Fb >= 0.999 * fmax
             if np.any((sat_a != sat_b) & (fmax > 0)):
@@ -137,4 +165,100 @@ def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reacti
     return tuple(out)
 
 
-__all__ = ["Jump", "find_jumps", "REAL_CAUSES"]
+def _wrapper_route_change(study: ElevationStudy, k: int, loaded: np.ndarray) -> bool:
+    """Did the wrapper flag a route change (relative to the pose before, :func:`..wrapping.sweep.flag_route_events`)
+    of a loaded segment at pose k of the study?"""
+    if not study.paths or k >= len(study.paths):
+        return False
+    paths = study.paths[k]
+    return any(paths[i].route_event == "route_change" for i, ok in zip(study.ids, loaded) if ok and i in paths.ids)
+
+
+def refine_jumps(jumps: Sequence[Jump], resample: Callable[[Sequence[str], np.ndarray], ElevationStudy], *,
+                 substeps: int = 4, depth: int = 3, fmax_N: Sequence[float] | None = None,
+                 reaction_fraction: float = 0.15, reaction_floor_N: float = 40.0,
+                 force_fraction: float = 0.10) -> tuple[Jump, ...]:
+    """Each jump with its ``refined_share`` and, if the change is continuous, the cause :data:`CONTINUOUS`
+    in place of ``unexplained`` (module docstring).
+
+    The interval is resampled in ``substeps`` equal steps; every quantity over its limit between the two
+    ends (the reaction, each segment force) whose largest sub-step carries more than
+    :data:`REFINED_SHARE_MAX` of its change is followed into that sub-step and resampled again, up to
+    ``depth`` levels (2 deg / 4^3 = 0.03 deg).  A discontinuity keeps (nearly) all of its change in one
+    sub-step at every level.
+
+    Parameters
+    ----------
+    jumps : from :func:`find_jumps`
+    resample : callable (methods, elevations_rad (n,)) -> ElevationStudy
+        The same study (anatomy, load, options) as the one the jumps were found in, at other poses.
+    substeps, depth : int, sub-steps per level (>= 2) and levels (>= 1)
+    fmax_N : (K,) N, segment Fmax (default: the resampled study's)
+    reaction_fraction, reaction_floor_N, force_fraction : the limits the jumps were found with
+
+    Returns
+    -------
+    tuple of Jump
+        ``refined_share``: the largest share left at the last level looked at.
+    """
+    if int(substeps) < 2 or int(depth) < 1:
+        raise InputError(f"substeps must be >= 2 and depth >= 1, given substeps={substeps!r}, depth={depth!r}.")
+    n = int(substeps)
+    # pending: (jump index, quantity (-1: the reaction, else a segment index; None: not chosen yet), interval)
+    pending = [(k, None, (j.elevation_from_rad, j.elevation_to_rad)) for k, j in enumerate(jumps)]
+    final: dict[tuple[int, int], float] = {}  # (jump, quantity) -> share at the last level it was looked at
+    routed: set[int] = set()  # jumps whose remaining change sits on a route change of the wrapper
+    for level in range(int(depth)):
+        if not pending:
+            break
+        methods = list(dict.fromkeys(jumps[k].method for k, _, _ in pending))
+        grid = np.unique(np.round(np.concatenate([np.linspace(a, b, n + 1) for _, _, (a, b) in pending]), 12))
+        fine = resample(methods, grid)
+        fmax = np.asarray(fine.fmax_N if fmax_N is None else fmax_N, float)
+        table = {m: {round(r.elevation_rad, 9): r for r in fine.method_rows(m)} for m in methods}
+        nxt = []
+        for k, q, (a, b) in pending:
+            el = np.linspace(a, b, n + 1)
+            try:
+                sub = [table[jumps[k].method][round(float(e), 9)] for e in el]
+            except KeyError:
+                raise InputError(f"resample must return {jumps[k].method!r} at the elevations it was given "
+                                 f"({np.degrees(el).round(4).tolist()} deg).") from None
+            R = np.array([r.joint_reaction_N for r in sub])
+            F = np.array([r.forces_N for r in sub])
+            if q is None:  # first level: the quantities over their limits between the ends
+                qs = [-1] if abs(R[-1] - R[0]) > max(reaction_fraction * max(R[0], R[-1]), reaction_floor_N) else []
+                qs += [int(i) for i in np.flatnonzero(np.abs(F[-1] - F[0]) > force_fraction * np.where(
+                    fmax > 0, fmax, np.inf))]
+                qs = qs or [-1]
+            else:
+                qs = [q]
+            for qi in qs:
+                x = R if qi == -1 else F[:, qi]
+                d = np.abs(np.diff(x))
+                final[k, qi] = float(d.max()) / max(abs(float(x[-1] - x[0])), 1e-9)
+                if final[k, qi] <= REFINED_SHARE_MAX:
+                    continue
+                w = int(np.argmax(d))
+                if level + 1 < int(depth):
+                    nxt.append((k, qi, (float(el[w]), float(el[w + 1]))))
+                else:  # the change stayed in one sub-step: did a loaded segment's path jump there?
+                    loaded = (F[w] > 1.0) | (F[w + 1] > 1.0)
+                    pose = int(np.flatnonzero(np.isclose(grid, el[w + 1], rtol=0, atol=1e-9))[0])
+                    if _wrapper_route_change(fine, pose, loaded):
+                        routed.add(k)
+        pending = nxt
+    out = []
+    for k, j in enumerate(jumps):
+        causes = j.causes
+        share = max(v for (kk, _), v in final.items() if kk == k)
+        if k in routed and "route change" not in causes:
+            causes = tuple(c for c in causes if c != "unexplained") + ("route change",)
+        if share <= REFINED_SHARE_MAX and not j.explained:
+            causes = tuple(c for c in causes if c != "unexplained") + (CONTINUOUS,)
+        out.append(replace(j, refined_share=share, causes=causes))
+    return tuple(out)
+
+
+__all__ = ["Jump", "find_jumps", "refine_jumps", "REAL_CAUSES", "CONTINUOUS",
+           "REFINED_SHARE_MAX"]

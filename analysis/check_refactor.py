@@ -30,7 +30,11 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
 REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
-REFERENCE_NOTE = ("issue 13 (session 6): min-max-stress's LP solved exactly (HiGHS) and its ties broken within 1 % of the "
+REFERENCE_NOTE = ("issue 14 (session 6): compiled distance-field and string-solver kernels (forces move <= 1e-4 N) "
+                  "and equilibria warm-started from the nearest solved force, converged to 1e-4 of the load "
+                  "(translations move <= 0.008 mm, to within 0.0003 mm of the exact equilibrium; they were up to "
+                  "0.008 mm off it); sum-activation3 at 0 deg "
+                  "solved by the KKT check of an SLSQP line-search stall. Issue 13 (session 6): min-max-stress's LP solved exactly (HiGHS) and its ties broken within 1 % of the "
                   "maximum stress at every pose (it was 0.1 %, or 1 % where OSQP failed); only its 9 rows moved. "
                   "Session 5: ASFE's nearest-stable cuff supplement, soft minimum over thresholds and 3 mm role band, "
                   "on top of session 4's graded roles, stall rule, completion; sum-activation3 (54 rows: 6 methods x "

@@ -154,7 +154,7 @@ def cmd_elevation(args: argparse.Namespace) -> int:
                          stability=args.stability, stability_margin=margin,
                          stability_compressions_N=args.stability_compressions_N, processes=processes,
                          cache=not args.no_cache)
-    files = st.write(out, figures=True)
+    files = st.write(out, figures=True, processes=processes)
     vtk_study(args, a, st)
     if args.json:
         _print_json({"files": [str(f) for f in files], "timings_s": dict(st.timings_s),

@@ -299,3 +299,18 @@ def test_hanging_arm_is_stabilised_by_the_cuff(anatomy, sweep, method):
     assert np.linalg.norm(sol.residual_moment_Nm) <= 1e-3 * np.linalg.norm(sol.forces_N @ np.abs(prob.moment_arms_m)) + 1e-6
     if method == "asfe":
         assert sol.rotator_cuff_supplement_fraction > 0
+
+
+def test_kkt_residual_tells_an_optimum_from_other_points():
+    # min a1^3 + a2^3 s.t. a1 + a2 = 1, 0 <= a <= 1: the optimum is (0.5, 0.5).
+    from shoulder_drake.forces.polynomial import KKT_TOL, _kkt_residual
+
+    A = np.array([[1.0, 1.0]])
+    def res(a, cone=None):
+        return _kkt_residual(3 * np.asarray(a) ** 2, A, cone, np.asarray(a, float))
+    assert res([0.5, 0.5]) <= 1e-12
+    assert res([0.3, 0.7]) > 0.1
+    assert res([0.0, 1.0]) > 0.1  # a1's lower bound would need a negative multiplier
+    # An active inequality a2 <= 0.4 (c = 0.4 - a2 >= 0) makes (0.6, 0.4) the optimum.
+    cone = (np.array([0.0]), np.array([[0.0, -1.0]]))
+    assert res([0.6, 0.4], cone) <= KKT_TOL and res([0.6, 0.4]) > 0.1

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import shoulder_drake as sd
 from shoulder_drake import _cache, _pool
@@ -103,6 +105,20 @@ def test_field_interpolates_and_differentiates(sphere_field):
     h = 1e-6
     num = np.stack([(f.evaluate(q + h * e)[0] - f.evaluate(q - h * e)[0]) / (2 * h) for e in np.eye(3)], 1)
     assert np.abs(num - g).max() < 1e-5
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.floats(0.0, 0.03))
+def test_compiled_field_matches_the_numpy_reference(sphere_field, seed, beyond):
+    # Points across the grid and up to 3 cm beyond it (lower bound, zero gradient), in small and large batches.
+    f = sphere_field
+    rng = np.random.default_rng(seed)
+    for m in (1, 7, 500):
+        P = rng.uniform(f.origin - beyond, f.upper + beyond, size=(m, 3))
+        (phi, g), (phi_ref, g_ref) = f.evaluate(P), f.evaluate_numpy(P)
+        assert phi.shape == (m,) and g.shape == (m, 3)
+        assert np.allclose(phi, phi_ref, rtol=0, atol=1e-15) and np.allclose(g, g_ref, rtol=0, atol=1e-12)
+    assert f.evaluate(np.zeros((0, 3)))[0].shape == (0,)
 
 
 # -- the muscle model ---------------------------------------------------------
@@ -439,22 +455,23 @@ def test_progress_bar_counts_poses(anatomy, monkeypatch):
     assert len(bars) == 2
 
 
-def _fake_pbsv(monkeypatch, info_for):
-    """Make LAPACK's pbsv report ``info_for(n_unknowns)`` (0 = fine) after solving."""
-    real = solver_mod._pbsv
+def _fake_inner(monkeypatch, bad_for):
+    """Make the compiled inner QP report node ``bad_for(n_nodes)`` (None = fine) as not positive definite."""
+    real = solver_mod._inner
 
-    def fake(ab, b, **kw):
-        c, x, info = real(ab, b, **kw)
-        return c, x, info_for(ab.shape[1]) or info
+    def fake(first, *args):
+        delta, bad = real(first, *args)
+        b = bad_for(len(first))
+        return delta, bad if b is None else b
 
-    monkeypatch.setattr(solver_mod, "_pbsv", fake)
+    monkeypatch.setattr(solver_mod, "_inner", fake)
 
 
 def test_non_positive_definite_system_fails_the_solve(sphere_field, monkeypatch):
     A, B = np.array([0.03, 0.0, 0.005]), np.array([-0.03, 0.002, 0.0])
     pts, L, ok = string_path([sphere_field], A, B, n_nodes=24)
     assert ok
-    _fake_pbsv(monkeypatch, lambda n: 1)
+    _fake_inner(monkeypatch, lambda n: 0)
     pts, L, ok = string_path([sphere_field], A, B, n_nodes=24)
     assert not ok and np.all(np.isfinite(pts))
 
@@ -470,15 +487,58 @@ def test_failed_segment_leaves_the_others_intact(sphere_field, monkeypatch):
 
     X0 = np.vstack([over_the_top(A[j], B[j], n[j]) for j in range(2)])
     alone = solve_strings(Chain.from_counts([20]), X0[:20], A[:1], B[:1], [sphere_field.evaluate])
-    # Pivot failing in segment 1 (unknown 3 * 20 + 5) while both segments are solved together.
-    _fake_pbsv(monkeypatch, lambda m: 3 * 20 + 6 if m == 3 * sum(n) else 0)
+    # A block failing in segment 1 (node 20 + 1) while both segments are solved together.
+    _fake_inner(monkeypatch, lambda m: 21 if m == sum(n) else None)
     res = solve_strings(Chain.from_counts(n), X0, A, B, [sphere_field.evaluate])
     assert res.failed.tolist() == [False, True] and res.converged.tolist() == [True, False]
     assert alone.converged[0] and np.allclose(res.nodes[:20], alone.nodes, atol=1e-12, rtol=0)
     assert np.array_equal(res.nodes[20:], X0[20:])  # frozen where it was (its first step failed)
-    _fake_pbsv(monkeypatch, lambda m: -3)
+
+
+def _inner_case(rng, counts, nb=2):
+    """A random inner QP: a chain of strings, distances and unit gradients, some constraints active."""
+    chain = Chain.from_counts(counts)
+    R = chain.n_nodes
+    g = rng.normal(size=(R, nb, 3))
+    g /= np.linalg.norm(g, axis=2, keepdims=True)
+    ph = rng.uniform(-1e-4, 2e-3, size=(R, nb))
+    return (chain.first.copy(), rng.normal(scale=1e-3, size=(R, 3)), ph, g, ph < 1.5e-3,
+            rng.random((R, nb)) < 0.3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.lists(st.integers(1, 30), min_size=1, max_size=5))
+def test_compiled_inner_qp_matches_the_lapack_reference(seed, counts):
+    first, rhs0, ph, g, cand, act = _inner_case(np.random.default_rng(seed), counts)
+    a1, a2 = act.copy(), act.copy()
+    d1, bad1 = solver_mod._inner(first, rhs0, ph, g, cand, a1, 1e6, 2e-7, 12)
+    d2, bad2 = solver_mod._inner_numpy(first, rhs0, ph, g, cand, a2, 1e6, 2e-7, 12)
+    assert bad1 == bad2 == -1 and np.array_equal(a1, a2)
+    assert np.allclose(d1, d2, rtol=1e-7, atol=1e-12)  # the 1e6 penalty amplifies rounding: 1e-12 m is nothing
+
+
+def test_compiled_chain_solve_names_the_first_bad_block():
+    from shoulder_drake.wrapping._string_kernel import chain_solve
+
+    first = Chain.from_counts([3, 4]).first
+    D = np.broadcast_to(4.0 * np.eye(3), (7, 3, 3)).copy()
+    x = np.zeros((7, 3))
+    rhs = np.arange(21.0).reshape(7, 3)
+    assert chain_solve(first, D, rhs, x) == -1
+    # The banded reference gives the same solution.
+    ab = solver_mod._banded(first, D)
+    assert np.allclose(x.ravel(), solver_mod._pbsv(ab, rhs.reshape(-1, 1))[1].ravel(), rtol=1e-12)
+    D[5, 1, 1] = np.nan  # a non-finite gradient: that block is not positive definite
+    assert chain_solve(first, D, rhs, x) == 5
+    D[5, 1, 1], D[2] = 4.0, -np.eye(3)
+    assert chain_solve(first, D, rhs, x) == 2
+
+
+def test_lapack_reference_raises_on_an_illegal_argument(monkeypatch):
+    monkeypatch.setattr(solver_mod, "_pbsv", lambda ab, b, **kw: (ab, b, -3))
+    first, rhs0, ph, g, cand, act = _inner_case(np.random.default_rng(0), [5])
     with pytest.raises(sd.SolverError, match="dpbsv"):
-        solve_strings(Chain.from_counts(n), X0, A, B, [sphere_field.evaluate])
+        solver_mod._inner_numpy(first, rhs0, ph, g, cand, act, 1e6, 2e-7, 12)
 
 
 def test_to_dict_is_the_paths_json_schema(anatomy):

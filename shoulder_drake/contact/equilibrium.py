@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import finite_array, readonly
+from .._checks import finite_array, positive, readonly
 from .._json import jsonable
 from .._repr import summary_repr
 from ..errors import InputError
@@ -181,7 +181,8 @@ def _unseated(r: np.ndarray, F_app: np.ndarray, n: np.ndarray) -> str:
 
 def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarray, *, p0: np.ndarray | None = None,
                       J0: np.ndarray | None = None, max_iterations: int = 40, max_translation_m: float = 8e-3,
-                      fd_step_m: float = 5e-6, max_step_m: float = 2.5e-4, details: bool = True) -> Equilibrium:
+                      fd_step_m: float = 5e-6, max_step_m: float = 2.5e-4, details: bool = True,
+                      rtol: float = 1e-3) -> Equilibrium:
     """Find the head translation at which contact balances ``F_applied_J``.
 
     Parameters
@@ -195,6 +196,7 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
     fd_step_m : m, forward-difference step of the start Jacobian (when no ``J0``)
     max_step_m : m, longest Newton step
     details : compute the contact area, pressures and centre of pressure (else NaN)
+    rtol : converged when the unbalanced force is at most ``rtol`` x |F_applied| (or 0.01 N)
 
     Returns
     -------
@@ -205,7 +207,7 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
     F_app = _applied_force(F_applied_J)
     n = cp.articular.normal
     scale = max(float(np.linalg.norm(F_app)), 1.0)
-    tol = max(1e-3 * np.linalg.norm(F_app), 0.01)
+    tol = max(positive("rtol", rtol) * np.linalg.norm(F_app), 0.01)
 
     if F_app @ n >= 0:  # nothing presses the head into the glenoid: no seat, nothing to evaluate
         p = np.zeros(3) if p0 is None else finite_array("p0", p0, (3,))

@@ -72,19 +72,55 @@ def solve_polynomial(problem: ForceProblem, stability, start: ForceSolution, row
         cons.append({"type": "ineq", "fun": lambda a: (g_in - Ga @ a) / gs, "jac": lambda a: -Ga / gs[:, None]})
     a0 = np.clip(start.forces_N[idx] / fm, 0.0, 1.0)
     f0 = max(float(np.sum(a0 ** EXPONENT)), 1e-12)  # objective O(1) whatever the load
-    res = minimize(lambda a: float(np.sum(a ** EXPONENT)) / f0, a0, jac=lambda a: EXPONENT * a ** (EXPONENT - 1) / f0,
-                   bounds=[(0.0, 1.0)] * len(idx), constraints=cons, method="SLSQP",
-                   options={"maxiter": 500, "ftol": 1e-12})
+    def run(x0):
+        return minimize(lambda a: float(np.sum(a ** EXPONENT)) / f0, x0,
+                        jac=lambda a: EXPONENT * a ** (EXPONENT - 1) / f0, bounds=[(0.0, 1.0)] * len(idx),
+                        constraints=cons, method="SLSQP", options={"maxiter": 500, "ftol": 1e-12})
+
+    res = run(a0)
+    kkt = None
+    if not res.success and res.status == 8:
+        # "Positive directional derivative for linesearch": SLSQP's line search found no descent, which
+        # happens at the optimum when rounding hides the decrease (the hanging arm, objective ~1e-5).
+        # Accepted only if the point satisfies the KKT conditions (checked below, with the feasibility).
+        a = np.clip(res.x, 0.0, 1.0)
+        cone = None if rows is None else ((g_in - Ga @ a) / gs, -Ga / gs[:, None])
+        kkt = _kkt_residual(EXPONENT * a ** (EXPONENT - 1) / f0, A_r / scale, cone, a)
     F = np.zeros(problem.n)
     F[idx] = np.clip(res.x, 0.0, 1.0) * fm
     ref = max(float(np.linalg.norm(problem.external_moment_Nm)), float(np.linalg.norm(F @ np.abs(problem.moment_arms_m))))
-    ok = bool(res.success) and np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6)
+    ok = (bool(res.success) or (kkt is not None and kkt <= KKT_TOL)) and \
+        np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6)
     if rows is not None and ok:
         G, g0 = rows
         ok = bool(np.all(G @ F <= g0 + 1e-6 * max(1.0, float(np.abs(g0).max()))))
     return make_solution(problem, method, "optimal" if ok else "not_converged", F, stability,
                          time.perf_counter() - t0, solver="slsqp", solver_status=str(res.message),
-                         iterations=int(res.nit), objective=float(np.sum((F[idx] / fm) ** EXPONENT)))
+                         iterations=int(res.nit), objective=float(np.sum((F[idx] / fm) ** EXPONENT)),
+                         **({} if kkt is None else {"kkt_residual": kkt}))
+
+
+#: Largest relative KKT residual at which an SLSQP line-search stall counts as optimal.
+KKT_TOL = 1e-6
+
+
+def _kkt_residual(grad: np.ndarray, A_eq: np.ndarray, cone, a: np.ndarray, active_tol: float = 1e-9) -> float:
+    """|grad - J^T lam| / |grad| at the best multipliers: free for the equalities ``A_eq a = b``, >= 0 for the
+    active inequalities c(a) >= 0 (``cone`` = (c values, c Jacobian) or None, and the bounds 0 <= a <= 1)."""
+    from scipy.optimize import lsq_linear
+
+    cols, lo = [A_eq.T], [np.full(len(A_eq), -np.inf)]
+    if cone is not None:
+        act = cone[0] <= active_tol
+        cols.append(cone[1][act].T)
+        lo.append(np.zeros(int(act.sum())))
+    n = len(a)
+    for mask, sign in ((a <= active_tol, 1.0), (a >= 1.0 - active_tol, -1.0)):
+        cols.append(sign * np.eye(n)[:, mask])
+        lo.append(np.zeros(int(mask.sum())))
+    J = np.hstack(cols)
+    sol = lsq_linear(J, grad, bounds=(np.concatenate(lo), np.full(J.shape[1], np.inf)), method="bvls")
+    return float(np.linalg.norm(J @ sol.x - grad) / max(np.linalg.norm(grad), 1e-300))
 
 
 __all__ = ["solve_polynomial", "EXPONENT"]

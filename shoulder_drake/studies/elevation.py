@@ -3,8 +3,9 @@
 For each pose: wrap the muscles (warm-started sweep) -> muscle forces by
 each method under the arm weight (and an optional hand load), judged or
 constrained by the contact model's own stability ratios -> static
-equilibrium of the head on the glenoid (warm-started from the previous
-pose) for the head translation, contact area and pressure.  Every stage is
+equilibrium of the head on the glenoid (warm-started from the nearest
+solved force, in two chains over the processes: :mod:`..contact.batch`)
+for the head translation, contact area and pressure.  Every stage is
 timed and logged (logger ``shoulder_drake.studies.elevation``).  Thesis
 chapter 5 (Figs. 36-40).
 
@@ -219,23 +220,26 @@ def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: lis
 
 
 def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
-    """Equilibria (warm-started along each method's sweep) and the study rows."""
-    from ..contact.equilibrium import solve_equilibrium
+    """Equilibria (:func:`..contact.batch.solve_equilibria`: pose by pose, every method's force warm-started
+    from the nearest solved one, in two chains over the processes) and the study rows."""
+    from ..contact.batch import solve_equilibria
 
+    order = [(m, k) for k in range(len(s.poses)) for m in s.methods]
+    t0 = time.perf_counter()
+    solved = solve_equilibria(cp, np.eye(3), [sols[m, k][0].joint_reaction_J_N for m, k in order],
+                              processes=s.processes)
+    eqs = dict(zip(order, solved))
+    log.info("elevation: %d equilibria in %.1f s", len(order), time.perf_counter() - t0)
     rows, solutions, equilibria = [], [], []
     for m in s.methods:
-        warm: tuple = (None, None)
-        for k, pose in enumerate(progress(s.poses, desc=f"equilibria ({m})")):
+        for k, pose in enumerate(s.poses):
             sol, t_f = sols[m, k]
             if s.stability == "none":  # judge by the contact model's limits anyway
                 ev = crit.evaluate(socket, sol.joint_reaction_J_N)
                 stable, limit = bool(ev.stable) and sol.balanced, float(ev.limit)
             else:
                 stable, limit = bool(sol.stable), float(sol.stability_limit)
-            t1 = time.perf_counter()
-            eq = solve_equilibrium(cp, np.eye(3), sol.joint_reaction_J_N, p0=warm[0], J0=warm[1])
-            if eq.status == "converged":
-                warm = (eq.translation_J_m, eq.jacobian)
+            eq, t_eq = eqs[m, k]
             solutions.append(sol)
             equilibria.append(eq)
             rows.append(StudyRow(
@@ -248,9 +252,7 @@ def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
                 rc_supplement_fraction=sol.rotator_cuff_supplement_fraction, equilibrium_status=eq.status,
                 translation_superior_m=1e-3 * eq.translation_mm[0], translation_anterior_m=1e-3 * eq.translation_mm[1],
                 translation_lateral_m=1e-3 * eq.translation_mm[2], contact_area_m2=eq.contact_area_m2,
-                peak_pressure_Pa=eq.peak_pressure_Pa, time_forces_s=t_f,
-                time_equilibrium_s=time.perf_counter() - t1))
-        log.info("elevation: equilibria for %s at %d poses", m, len(s.poses))
+                peak_pressure_Pa=eq.peak_pressure_Pa, time_forces_s=t_f, time_equilibrium_s=t_eq))
     return rows, solutions, equilibria
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..resources import reference_rows, short_citation
 from .results import ElevationStudy, stress_and_activation_coincide
 
@@ -74,8 +75,52 @@ def _note(ax, x: float, y: float, text: str, va: str) -> None:
     t.set_in_layout(False)
 
 
-def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
-    """PNG figures into ``out``; one curve per method, failed equilibria marked with crosses."""
+#: The figures, in the order they are written.
+FIGURES = ("fig36_moment_arms.png", "fig37_muscle_forces.png", "fig38_joint_reaction.png", "fig39_translations.png",
+           "fig40_rc_supplement.png")
+#: How the figures are shared out over two processes (about 2 s of drawing each).
+_SHARES = (("fig36_moment_arms.png",), FIGURES[1:])
+
+
+def write_figures(study: ElevationStudy, out: Path, *, processes: int = 1,
+                  names: tuple[str, ...] = FIGURES) -> list[Path]:
+    """PNG figures into ``out``; one curve per method, failed equilibria marked with crosses.
+
+    Parameters
+    ----------
+    study : ElevationStudy
+    out : folder
+    processes : 2 or more draws the figures in two worker processes (same files: drawing is
+        deterministic); 1 draws them here
+    names : which of :data:`FIGURES` to draw
+
+    Returns
+    -------
+    list of Path, in the order of :data:`FIGURES`
+    """
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise InputError(f"names must be among {list(FIGURES)}, given {unknown}.")
+    if processes > 1 and len(names) > 1:
+        from dataclasses import replace
+
+        from .._pool import map_jobs
+
+        # Only what the figures read travels to the workers (no contact plant, paths or solutions).
+        light = replace(study, paths=(), solutions=(), equilibria=(), contact_plant=None)
+        shares = [tuple(n for n in share if n in names) for share in _SHARES]
+        done = map_jobs(_draw, [sh for sh in shares if sh], state=(light, Path(out)), processes=2)
+        drawn = {p.name: p for group in done for p in group}
+        return [drawn[n] for n in FIGURES if n in drawn]
+    return _write(study, Path(out), names)
+
+
+def _draw(state, names):
+    study, out = state
+    return _write(study, out, names)
+
+
+def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -95,7 +140,7 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
         plt.close(fig)
 
     # Fig. 36: elevation moment arms by group, with the published signs.
-    if study.moment_arms_m is not None:
+    if study.moment_arms_m is not None and FIGURES[0] in names:
         elev = np.array(study.parameters.get("elevations_deg", []))
         fig, axes = plt.subplots(3, 3, figsize=(14, 10), sharex=True)
         for ax, (title, segs) in zip(axes.ravel(), GROUPS.items()):
@@ -126,100 +171,106 @@ def write_figures(study: ElevationStudy, out: Path) -> list[Path]:
         save(fig, "fig36_moment_arms.png")
 
     # Fig. 37: forces by group, with predicted on/off against the EMG pattern.
-    fmax = np.asarray(study.fmax_N, float)
-    fig, axes = plt.subplots(3, 3, figsize=(14, 10), sharex=True)
-    for ax, (title, segs) in zip(axes.ravel(), GROUPS.items()):
-        idx = [study.ids.index(s_) for s_ in segs]
-        cap = float(sum(fmax[i] for i in idx))
-        top = 0.0
-        for m in methods:
-            rows = study.method_rows(m)
-            f = np.array([sum(r.forces_N[i] for i in idx) for r in rows])
-            ax.plot([r.elevation_deg for r in rows], f, "-o", ms=3, label=m)
-            top = max(top, float(f.max(initial=0.0)))
-        top = max(top, 1.0)
-        e = np.array([r.elevation_deg for r in study.method_rows(methods[0])])
-        step = float(np.min(np.diff(e))) if len(e) > 1 else 10.0
-        bar = 0.05 * top
-        for j, m in enumerate(methods):  # predicted "on" bars under the curves, one row per method
-            rows = study.method_rows(m)
-            on = [sum(r.forces_N[i] for i in idx) > ON_FRACTION * cap for r in rows]
-            y = -(j + 1.5) * bar
-            for ek, ok in zip(e, on):
-                if ok:
-                    ax.plot([ek - step / 2, ek + step / 2], [y, y], color=f"C{j}", lw=3, solid_capstyle="butt")
-        refs = EMG_REFS.get(title, [])
-        y_ref = -(len(methods) + 2) * bar
-        if any(active for _, active in refs):
-            ax.plot([e[0] - step / 2, e[-1] + step / 2], [y_ref, y_ref], color="0.3", lw=5, solid_capstyle="butt")
-            ax.text(e[0], y_ref - bar, "EMG: active (reference)", fontsize=6, va="top")
-        ax.set_ylim(y_ref - 3 * bar, 1.6 * top)  # head room for the reference text
-        _note(ax, 0.02, 0.98, _ref_text(t6, [r for r, _ in refs]) if refs else
-              "no EMG data for this group in the reference collection", "top")
-        ax.set_title(title, fontsize=9)
-        ax.set_ylabel("force (N)", fontsize=8)
-    for ax in axes[-1]:
-        ax.set_xlabel("GH elevation (deg)")
-    axes[0, 0].legend(fontsize=7, loc="center left")
-    fig.suptitle(f"Muscle forces through elevation (thesis Fig. 37). Bars: predicted on (> {100 * ON_FRACTION:g} % "
-                 "of the group's Fmax) per method; dark bar: active in the EMG references (T6).\n"
-                 + _coincide_note(study) + what_if, fontsize=9)
-    save(fig, "fig37_muscle_forces.png")
+    if FIGURES[1] in names:
+        fmax = np.asarray(study.fmax_N, float)
+        fig, axes = plt.subplots(3, 3, figsize=(14, 10), sharex=True)
+        for ax, (title, segs) in zip(axes.ravel(), GROUPS.items()):
+            idx = [study.ids.index(s_) for s_ in segs]
+            cap = float(sum(fmax[i] for i in idx))
+            top = 0.0
+            for m in methods:
+                rows = study.method_rows(m)
+                f = np.array([sum(r.forces_N[i] for i in idx) for r in rows])
+                ax.plot([r.elevation_deg for r in rows], f, "-o", ms=3, label=m)
+                top = max(top, float(f.max(initial=0.0)))
+            top = max(top, 1.0)
+            e = np.array([r.elevation_deg for r in study.method_rows(methods[0])])
+            step = float(np.min(np.diff(e))) if len(e) > 1 else 10.0
+            bar = 0.05 * top
+            for j, m in enumerate(methods):  # predicted "on" bars under the curves, one row per method
+                rows = study.method_rows(m)
+                on = [sum(r.forces_N[i] for i in idx) > ON_FRACTION * cap for r in rows]
+                starts = [ek - step / 2 for ek, ok in zip(e, on) if ok]
+                if starts:  # one collection per method: drawing hundreds of tiny lines was most of the figure's time
+                    ax.hlines(np.full(len(starts), -(j + 1.5) * bar), starts, np.add(starts, step), color=f"C{j}",
+                              lw=3, capstyle="butt")
+            refs = EMG_REFS.get(title, [])
+            y_ref = -(len(methods) + 2) * bar
+            if any(active for _, active in refs):
+                ax.plot([e[0] - step / 2, e[-1] + step / 2], [y_ref, y_ref], color="0.3", lw=5,
+                        solid_capstyle="butt")
+                ax.text(e[0], y_ref - bar, "EMG: active (reference)", fontsize=6, va="top")
+            ax.set_ylim(y_ref - 3 * bar, 1.6 * top)  # head room for the reference text
+            _note(ax, 0.02, 0.98, _ref_text(t6, [r for r, _ in refs]) if refs else
+                  "no EMG data for this group in the reference collection", "top")
+            ax.set_title(title, fontsize=9)
+            ax.set_ylabel("force (N)", fontsize=8)
+        for ax in axes[-1]:
+            ax.set_xlabel("GH elevation (deg)")
+        axes[0, 0].legend(fontsize=7, loc="center left")
+        fig.suptitle(f"Muscle forces through elevation (thesis Fig. 37). Bars: predicted on (> "
+                     f"{100 * ON_FRACTION:g} % of the group's Fmax) per method; dark bar: active in the EMG "
+                     "references (T6).\n"
+                     + _coincide_note(study) + what_if, fontsize=9)
+        save(fig, "fig37_muscle_forces.png")
 
     # Fig. 38: joint reaction in body weights, with the in vivo reference.
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for m in methods:
-        rows = study.method_rows(m)
-        ax.plot([r.elevation_deg for r in rows], [100 * r.joint_reaction_bw for r in rows], "-o", label=m)
-    loaded = float(study.parameters.get("hand_load_N", 0.0) or 0.0) > 0
-    ax.axhline(238, color="k" if loaded else "0.6", ls="--", lw=1)
-    ax.text(0.01, 238, BERGMANN + ("" if loaded else "\n" + BERGMANN_UNLOADED), fontsize=6.5, va="bottom",
-            color="k" if loaded else "0.35", transform=ax.get_yaxis_transform())
-    top = max([100 * r.joint_reaction_bw for r in study.rows if np.isfinite(r.joint_reaction_bw)], default=0.0)
-    ax.set_ylim(0, max(290.0, 1.1 * top))
-    ax.set_xlabel("GH elevation (deg)")
-    ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
-    ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8)
-    ax.legend(fontsize=8, loc="lower right")
-    save(fig, "fig38_joint_reaction.png")
+    if FIGURES[2] in names:
+        fig, ax = plt.subplots(figsize=(8, 5))
+        for m in methods:
+            rows = study.method_rows(m)
+            ax.plot([r.elevation_deg for r in rows], [100 * r.joint_reaction_bw for r in rows], "-o", label=m)
+        loaded = float(study.parameters.get("hand_load_N", 0.0) or 0.0) > 0
+        ax.axhline(238, color="k" if loaded else "0.6", ls="--", lw=1)
+        ax.text(0.01, 238, BERGMANN + ("" if loaded else "\n" + BERGMANN_UNLOADED), fontsize=6.5, va="bottom",
+                color="k" if loaded else "0.35", transform=ax.get_yaxis_transform())
+        top = max([100 * r.joint_reaction_bw for r in study.rows if np.isfinite(r.joint_reaction_bw)], default=0.0)
+        ax.set_ylim(0, max(290.0, 1.1 * top))
+        ax.set_xlabel("GH elevation (deg)")
+        ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
+        ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8)
+        ax.legend(fontsize=8, loc="lower right")
+        save(fig, "fig38_joint_reaction.png")
 
     # Fig. 39: head translations.
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
-    for m in methods:
-        rows = study.method_rows(m)
-        e = np.array([r.elevation_deg for r in rows])
-        ok = np.array([r.equilibrium_status == "converged" for r in rows])
-        for ax, key in zip(axes, ("translation_superior_mm", "translation_anterior_mm")):
-            v = np.array([getattr(r, key) for r in rows])
-            line, = ax.plot(e[ok], v[ok], "-o", label=m)
-            ax.plot(e[~ok], v[~ok], "x", color=line.get_color(), ms=9)
-    for ax, t in zip(axes, ("superior (+) / inferior (-)", "anterior (+) / posterior (-)")):
-        ax.axhspan(-1, 1, color="0.9", zorder=0)
-        ax.axhline(0, color="0.6", lw=0.6)
-        ax.set_xlabel("GH elevation (deg)")
-        ax.set_ylabel("head-centre translation from the unloaded seat (mm)")
-        ax.set_title(f"{t}; x = no seat (dislocated)", fontsize=9)
-    axes[0].legend(fontsize=8)
-    fig.suptitle("Humeral head translations (thesis Fig. 39). No translation data in the reference collection; "
-                 "grey band: +-1 mm, the range the thesis reports" + what_if, fontsize=9)
-    save(fig, "fig39_translations.png")
+    if FIGURES[3] in names:
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+        for m in methods:
+            rows = study.method_rows(m)
+            e = np.array([r.elevation_deg for r in rows])
+            ok = np.array([r.equilibrium_status == "converged" for r in rows])
+            for ax, key in zip(axes, ("translation_superior_mm", "translation_anterior_mm")):
+                v = np.array([getattr(r, key) for r in rows])
+                line, = ax.plot(e[ok], v[ok], "-o", label=m)
+                ax.plot(e[~ok], v[~ok], "x", color=line.get_color(), ms=9)
+        for ax, t in zip(axes, ("superior (+) / inferior (-)", "anterior (+) / posterior (-)")):
+            ax.axhspan(-1, 1, color="0.9", zorder=0)
+            ax.axhline(0, color="0.6", lw=0.6)
+            ax.set_xlabel("GH elevation (deg)")
+            ax.set_ylabel("head-centre translation from the unloaded seat (mm)")
+            ax.set_title(f"{t}; x = no seat (dislocated)", fontsize=9)
+        axes[0].legend(fontsize=8)
+        fig.suptitle("Humeral head translations (thesis Fig. 39). No translation data in the reference collection; "
+                     "grey band: +-1 mm, the range the thesis reports" + what_if, fontsize=9)
+        save(fig, "fig39_translations.png")
 
     # Fig. 40: supplementary cuff activity (ASFE only).
-    fig, ax = plt.subplots(figsize=(8, 5))
-    if "asfe" in methods:
-        rows = study.method_rows("asfe")
-        ax.plot([r.elevation_deg for r in rows], [100 * r.rc_supplement_fraction for r in rows], "-o", label="asfe")
-        ax.legend(fontsize=8)
-    else:
-        ax.text(0.5, 0.5, "ASFE was not among the methods", transform=ax.transAxes, ha="center")
-    ax.axvspan(30, 50, color="0.9", zorder=0)
-    ax.text(40, 0.98, "thesis: supplement\nneeded 30-50 deg", ha="center", va="top", fontsize=7,
-            transform=ax.get_xaxis_transform())
-    ax.set_xlabel("GH elevation (deg)")
-    ax.set_ylabel("rotator-cuff ground level (% Fmax)")
-    ax.set_title("Supplementary rotator-cuff activity for stability (thesis Fig. 40; ASFE only: the QPs enforce "
-                 "the limit directly).\nNo such data in the reference collection" + what_if, fontsize=9)
-    save(fig, "fig40_rc_supplement.png")
+    if FIGURES[4] in names:
+        fig, ax = plt.subplots(figsize=(8, 5))
+        if "asfe" in methods:
+            rows = study.method_rows("asfe")
+            ax.plot([r.elevation_deg for r in rows], [100 * r.rc_supplement_fraction for r in rows], "-o", label="asfe")
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "ASFE was not among the methods", transform=ax.transAxes, ha="center")
+        ax.axvspan(30, 50, color="0.9", zorder=0)
+        ax.text(40, 0.98, "thesis: supplement\nneeded 30-50 deg", ha="center", va="top", fontsize=7,
+                transform=ax.get_xaxis_transform())
+        ax.set_xlabel("GH elevation (deg)")
+        ax.set_ylabel("rotator-cuff ground level (% Fmax)")
+        ax.set_title("Supplementary rotator-cuff activity for stability (thesis Fig. 40; ASFE only: the QPs enforce "
+                     "the limit directly).\nNo such data in the reference collection" + what_if, fontsize=9)
+        save(fig, "fig40_rc_supplement.png")
     return paths
 
 
@@ -244,4 +295,4 @@ def _what_if_label(p: dict) -> str:
     return ("\nWhat-if: " + "; ".join(bits)) if bits else ""
 
 
-__all__ = ["write_figures", "GROUPS"]
+__all__ = ["write_figures", "GROUPS", "FIGURES"]

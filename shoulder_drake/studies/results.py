@@ -211,19 +211,20 @@ class ElevationStudy:
         json_path.write_text(_json.dumps(self.to_dict()), encoding="utf-8")
         return [csv_path, json_path]
 
-    def write(self, out: str | os.PathLike, figures: bool = False) -> list[Path]:
+    def write(self, out: str | os.PathLike, figures: bool = False, processes: int = 1) -> list[Path]:
         """Write the tables (and, with ``figures``, Figs. 36-40) into ``out``, atomically.
 
         The files are written into a temporary folder and moved into ``out``
         together, so a failed run leaves ``out`` as it was and two runs never
-        mix their files.  Returns the paths in ``out``.
+        mix their files.  ``processes`` > 1 draws the figures in two worker
+        processes (the same files).  Returns the paths in ``out``.
         """
         with atomic_outputs(out) as tmp:
             names = [p.name for p in self.write_tables(tmp)]
             if figures:
                 from .figures import write_figures
 
-                names += [p.name for p in write_figures(self, tmp)]
+                names += [p.name for p in write_figures(self, tmp, processes=processes)]
         return [Path(out) / n for n in names]
 
 

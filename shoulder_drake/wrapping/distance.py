@@ -106,12 +106,22 @@ class DistanceField:
         around the bone) get a lower bound of their distance, the margin
         less two cells plus the distance to the box, and a zero gradient; a
         lower bound keeps the solver's 1-Lipschitz shortcuts valid.
+        Compiled (:mod:`._field_kernel`); :meth:`evaluate_numpy` is the
+        readable reference.
 
         Returns
         -------
         phi : (m,) float, m
         grad : (m, 3) float (unit-ish normal, pointing outward)
         """
+        from ._field_kernel import evaluate_field
+
+        p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+        return evaluate_field(self.coeffs, self.origin, float(self.spacing),
+                              _MARGIN_M - 3.0 * self.spacing, p)
+
+    def evaluate_numpy(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` in numpy (the reference the compiled kernel is tested against)."""
         p = np.asarray(points, dtype=float)
         outside = np.maximum(np.maximum(self.origin - p, p - self.upper), 0.0)
         phi = (_MARGIN_M - 3.0 * self.spacing) + np.sqrt((outside * outside).sum(1))

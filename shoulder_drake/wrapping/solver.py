@@ -221,7 +221,6 @@ def solve_strings(
     failed = np.zeros(K, bool)
     phi = np.empty((M, nb))
     grad = np.empty((M, nb, 3))
-    eye4 = 4.0 * np.eye(3)
     far_margin = settings.active_margin_m + settings.trust_m
 
     def evaluate(rows: np.ndarray, moved: np.ndarray | None = None) -> None:
@@ -290,25 +289,8 @@ def solve_strings(
         ph, gr = phi[rows], grad[rows]
         cand = ph < settings.active_margin_m
         act = active[rows]
-        bad = -1
-        for _inner in range(12):
-            D = np.broadcast_to(eye4, (len(rows), 3, 3)).copy()
-            rhs = rhs0.copy()
-            for b in range(nb):
-                m = act[:, b]
-                n = gr[m, b]
-                D[m] += mu * n[:, :, None] * n[:, None, :]
-                rhs[m] -= mu * n * ph[m, b][:, None]
-            _, sol, info = _pbsv(_banded(first, D), rhs.reshape(-1, 1), lower=0, overwrite_ab=1, overwrite_b=1)
-            if info != 0:
-                bad = _failed_segment(info, seg)
-                break
-            delta = sol.reshape(-1, 3)
-            lin = ph + np.einsum("mbk,mk->mb", gr, delta)  # predicted phi after the step
-            new_act = (act & (lin < 1e-12)) | (cand & ~act & (lin < -tol))
-            if np.array_equal(new_act, act):
-                break
-            act = new_act
+        delta, bad_node = _inner(first, rhs0, ph, gr, cand, act, mu, tol, _MAX_INNER)
+        bad = -1 if bad_node < 0 else int(seg[bad_node])
         if bad >= 0:
             # The system is block diagonal by segment, so only the segment holding the
             # failing pivot is affected: freeze it (explicit failure, never "converged")
@@ -339,6 +321,45 @@ def solve_strings(
         converged |= moving & (seg_max * scale < tol) & (depth < 10 * tol)
     evaluate(everything)  # exact distances everywhere for the caller (contacts, clearance)
     return SolveResult(nodes=X, phi=phi.copy(), iterations=iterations, converged=converged, failed=failed)
+
+
+#: Active-set passes per SQP iteration at the most.
+_MAX_INNER = 12
+
+
+def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
+    """The active-set QP of one SQP iteration, compiled (:mod:`._string_kernel`): (step (R, 3), the first
+    node whose block is not positive definite or -1); ``act`` (R, nb) is updated in place."""
+    from ._string_kernel import inner_qp
+
+    return inner_qp(np.ascontiguousarray(first), np.ascontiguousarray(rhs0), np.ascontiguousarray(ph),
+                    np.ascontiguousarray(gr), np.ascontiguousarray(cand), act, float(mu), float(tol), int(max_inner))
+
+
+def _inner_numpy(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
+    """:func:`_inner` in numpy with LAPACK's banded Cholesky (the reference the kernel is tested against)."""
+    R = len(first)
+    delta = np.zeros((R, 3))
+    for _ in range(max_inner):
+        D = np.broadcast_to(4.0 * np.eye(3), (R, 3, 3)).copy()
+        rhs = rhs0.copy()
+        for b in range(ph.shape[1]):
+            m = act[:, b]
+            n = gr[m, b]
+            D[m] += mu * n[:, :, None] * n[:, None, :]
+            rhs[m] -= mu * n * ph[m, b][:, None]
+        _, sol, info = _pbsv(_banded(first, D), rhs.reshape(-1, 1), lower=0, overwrite_ab=1, overwrite_b=1)
+        if info != 0:
+            if info < 0:
+                _failed_segment(info, np.zeros(0, int))
+            return delta, (info - 1) // 3
+        delta = sol.reshape(-1, 3)
+        lin = ph + np.einsum("mbk,mk->mb", gr, delta)  # predicted phi after the step
+        new_act = (act & (lin < 1e-12)) | (cand & ~act & (lin < -tol))
+        if np.array_equal(new_act, act):
+            break
+        act[:] = new_act
+    return delta, -1
 
 
 def _failed_segment(info: int, seg: np.ndarray) -> int:

@@ -48,8 +48,9 @@ from .distance import DistanceField, build_field
 from .solver import BodyEval, Chain, Solved, solve_strings
 from .types import BODY_NAMES, MusclePath, WrapOptions
 
-#: Bumped whenever the rest-route construction changes, so old cache entries are ignored.
-REST_VERSION = 1
+#: Bumped whenever the rest-route construction changes, so old cache entries are ignored (2: the
+#: compiled solver kernels, whose rounding differs from the numpy solver's in the last digits).
+REST_VERSION = 2
 
 
 class Wrapper:

@@ -356,9 +356,9 @@ class Wrapper:
             pts, phi, touch, e, q, _ = per[j]
             r, u = exits[j]
             m = np.cross(r, u)
-            n = len(phi)
-            bodies_i = [BODY_NAMES[b] for i in range(n) for b in range(2) if touch[i, b]]
-            cpts = np.array([pts[i + 1] for i in range(n) for b in range(2) if touch[i, b]]).reshape(-1, 3)
+            node, body = np.nonzero(touch[:, :2])  # row-major: node by node, humerus before scapula
+            bodies_i = [BODY_NAMES[b] for b in body]
+            cpts = pts[node + 1].reshape(-1, 3)
             out.append(MusclePath(
                 id=self.ids[k], points=readonly(pts), length_m=float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
                 contact_points=readonly(cpts), contact_bodies=tuple(bodies_i), exit_point_m=readonly(r),

@@ -87,7 +87,7 @@ def main(argv=None) -> int:
         for lst in table.values():
             w.writerows(_row(s) for s in lst)
     ids = a.muscle_ids
-    fig, axes = plt.subplots(2, 5, figsize=(24, 9), sharex=True)
+    fig, axes = plt.subplots(2, len(METHODS), figsize=(4.8 * len(METHODS), 9), sharex=True)
     for col, method in enumerate(METHODS):
         for row, stab in enumerate(("none", "ratio")):
             ax = axes[row, col]

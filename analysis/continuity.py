@@ -74,7 +74,8 @@ def main(argv=None) -> int:
                "rule": "jump: |dR| > max(0.15 max(R), 40 N) or |dF_i| > 0.10 Fmax_i between neighbouring poses",
                "real_causes": list(REAL_CAUSES), "substeps": args.substeps,
                "continuous_when_refined": f"{CONTINUOUS!r}: no sub-step carries more than {REFINED_SHARE_MAX:g} "
-                                          "of the change (a steep slope, not a discontinuity)", "version": sd.__version__, "anatomy": a.identifier, "methods": {}}
+                                          "of the change (a steep slope, not a discontinuity)",
+               "version": sd.__version__, "anatomy": a.identifier, "methods": {}}
     lines = [f"{'method':16s} {'jumps':>5s} {'unexplained by the model':>25s}  largest reaction jump"]
     for m in sd.METHODS:
         rows = st.method_rows(m)

@@ -89,6 +89,23 @@ def test_equilibrium_balances_the_load(plant):
     assert warm.status == "converged" and warm.evaluations < e.evaluations
 
 
+def test_batched_equilibria_balance_reuse_and_ignore_the_process_count(plant):
+    from shoulder_drake.contact.batch import RTOL, solve_equilibria
+
+    n, s = plant.articular.normal, plant.articular.superior
+    forces = [-300 * n + 20 * s, -300 * n + 20 * s, -310 * n + 25 * s, -600 * n - 40 * s, -620 * n - 30 * s]
+    one = solve_equilibria(plant, np.eye(3), forces, processes=1)
+    two = solve_equilibria(plant, np.eye(3), forces, processes=2)
+    assert len(one) == len(forces) and [e.status for e, _ in one] == ["converged"] * len(forces)
+    for (a, _), (b, _) in zip(one, two):  # two chains either way: the same numbers
+        assert np.array_equal(a.translation_J_m, b.translation_J_m)
+    for (e, _), F in zip(one, forces):
+        assert e.residual_N <= RTOL * np.linalg.norm(F) + 1e-9  # tighter than solve_equilibrium's default
+    assert one[1][0] is one[0][0]  # the same force is solved once
+    assert one[2][0].evaluations < one[0][0].evaluations  # warm-started from its neighbour
+    assert solve_equilibria(plant, np.eye(3), []) == []
+
+
 def _not_seated(e) -> bool:
     """Every contact number of an unseated head is NaN (it cannot be plotted as a seat)."""
     nums = (*e.translation_mm, *e.contact_force_J_N, e.contact_force_N, e.contact_area_m2, e.mean_pressure_Pa,

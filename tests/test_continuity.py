@@ -141,3 +141,22 @@ def test_a_steep_part_inside_the_step_is_followed():
     assert j.causes == (CONTINUOUS,) and len(calls) == 3 and j.refined_share <= REFINED_SHARE_MAX
     (j,) = refine_jumps([_coarse(knee)], _resampler(knee, []), depth=2)  # not resolved two levels deep
     assert j.causes == ("unexplained",) and j.refined_share > REFINED_SHARE_MAX
+
+
+def test_a_resampled_study_that_misses_the_jump_explains_nothing():
+    def ramp(e):
+        return (10.0 + 15.0 * (e - 2.0), 20.0), 100.0
+
+    def other(e):  # another study: the same slope, 30 N of reaction higher
+        f, R = ramp(e)
+        return f, R + 30.0
+
+    (j,) = refine_jumps([_coarse(ramp)], _resampler(other, []))
+    assert j.causes == ("unexplained", "resampled ends differ") and not j.explained
+
+
+def test_a_min_max_tie_break_switch_is_named():
+    rows = [_row("min-max-stress", 0, (10, 20), 100), _row("min-max-stress", 1, (40, 20), 100)]
+    sols = [_Sol(tie_break="+1 %"), _Sol(tie_break="+5 %")]
+    (j,) = find_jumps(_study(rows, sols=sols))
+    assert "min-max tie-break slack" in j.causes and not j.explained

@@ -74,6 +74,24 @@ def test_written_table_has_the_issue_columns_and_provenance(anatomy, study, tmp_
     assert data["rows"][1]["joint_reaction_N"] == pytest.approx(study.rows[1].joint_reaction_N)
 
 
+def test_figures_drawn_on_two_processes_are_the_same_files(study, tmp_path):
+    import pickle
+    from dataclasses import replace
+
+    from shoulder_drake.studies.figures import FIGURES, write_figures
+
+    one = write_figures(study, tmp_path / "one", processes=1)
+    two = write_figures(study, tmp_path / "two", processes=2)
+    assert [p.name for p in one] == [p.name for p in two] == list(FIGURES)
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, two))
+    # Spawned workers (macOS, Windows; forkserver) get the study by pickle: what write_figures sends must pickle.
+    light = pickle.loads(pickle.dumps(replace(study, paths=(), solutions=(), equilibria=(), contact_plant=None)))
+    assert light.rows == study.rows and dict(light.parameters) == dict(study.parameters)
+    assert np.array_equal(light.moment_arms_m, study.moment_arms_m)
+    with pytest.raises(sd.InputError, match="names"):
+        write_figures(study, tmp_path, names=("fig99.png",))
+
+
 def test_same_numbers_run_to_run(anatomy, study):
     from shoulder_drake.studies.bench import _numbers
 

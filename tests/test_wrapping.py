@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from scipy.linalg.lapack import dpbsv
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,6 +23,7 @@ import shoulder_drake as sd
 from shoulder_drake import _cache, _pool
 from shoulder_drake.anatomy.bones import BoneMesh
 from shoulder_drake.wrapping import Wrapper, build_field, get_wrapper, string_path
+from shoulder_drake.wrapping import _string_reference
 from shoulder_drake.wrapping import solver as solver_mod
 from shoulder_drake.wrapping.distance import field_key
 from shoulder_drake.wrapping.solver import Chain, solve_strings
@@ -119,6 +121,12 @@ def test_compiled_field_matches_the_numpy_reference(sphere_field, seed, beyond):
         assert phi.shape == (m,) and g.shape == (m, 3)
         assert np.allclose(phi, phi_ref, rtol=0, atol=1e-15) and np.allclose(g, g_ref, rtol=0, atol=1e-12)
     assert f.evaluate(np.zeros((0, 3)))[0].shape == (0,)
+    bad = np.array([[np.nan, 0.0, 0.0], [0.0, np.inf, 0.0], [0.0, 0.0, -np.inf], [0.0, 0.0, 0.0]])
+    with np.errstate(invalid="ignore"):  # the reference casts NaN to an index before masking it out
+        (phi, g), (phi_ref, g_ref) = f.evaluate(bad), f.evaluate_numpy(bad)
+    assert np.isnan(phi[0]) and np.isnan(phi_ref[0]) and phi[1] == phi[2] == phi_ref[1] == phi_ref[2] == np.inf
+    assert np.array_equal(g[:3], g_ref[:3]) and not g[:3].any()
+    assert phi[3] == pytest.approx(phi_ref[3], abs=1e-15) and np.allclose(g[3], g_ref[3], rtol=0, atol=1e-12)
 
 
 # -- the muscle model ---------------------------------------------------------
@@ -512,7 +520,7 @@ def test_compiled_inner_qp_matches_the_lapack_reference(seed, counts):
     first, rhs0, ph, g, cand, act = _inner_case(np.random.default_rng(seed), counts)
     a1, a2 = act.copy(), act.copy()
     d1, bad1 = solver_mod._inner(first, rhs0, ph, g, cand, a1, 1e6, 2e-7, 12)
-    d2, bad2 = solver_mod._inner_numpy(first, rhs0, ph, g, cand, a2, 1e6, 2e-7, 12)
+    d2, bad2 = _string_reference.inner_numpy(first, rhs0, ph, g, cand, a2, 1e6, 2e-7, 12)
     assert bad1 == bad2 == -1 and np.array_equal(a1, a2)
     assert np.allclose(d1, d2, rtol=1e-7, atol=1e-12)  # the 1e6 penalty amplifies rounding: 1e-12 m is nothing
 
@@ -526,8 +534,8 @@ def test_compiled_chain_solve_names_the_first_bad_block():
     rhs = np.arange(21.0).reshape(7, 3)
     assert chain_solve(first, D, rhs, x) == -1
     # The banded reference gives the same solution.
-    ab = solver_mod._banded(first, D)
-    assert np.allclose(x.ravel(), solver_mod._pbsv(ab, rhs.reshape(-1, 1))[1].ravel(), rtol=1e-12)
+    ab = _string_reference.banded(first, D)
+    assert np.allclose(x.ravel(), dpbsv(ab, rhs.reshape(-1, 1))[1].ravel(), rtol=1e-12)
     D[5, 1, 1] = np.nan  # a non-finite gradient: that block is not positive definite
     assert chain_solve(first, D, rhs, x) == 5
     D[5, 1, 1], D[2] = 4.0, -np.eye(3)
@@ -535,10 +543,10 @@ def test_compiled_chain_solve_names_the_first_bad_block():
 
 
 def test_lapack_reference_raises_on_an_illegal_argument(monkeypatch):
-    monkeypatch.setattr(solver_mod, "_pbsv", lambda ab, b, **kw: (ab, b, -3))
+    monkeypatch.setattr(_string_reference, "dpbsv", lambda ab, b, **kw: (ab, b, -3))
     first, rhs0, ph, g, cand, act = _inner_case(np.random.default_rng(0), [5])
     with pytest.raises(sd.SolverError, match="dpbsv"):
-        solver_mod._inner_numpy(first, rhs0, ph, g, cand, act, 1e6, 2e-7, 12)
+        _string_reference.inner_numpy(first, rhs0, ph, g, cand, act, 1e6, 2e-7, 12)
 
 
 def test_to_dict_is_the_paths_json_schema(anatomy):

@@ -133,39 +133,30 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     fmax = np.where(en, problem.fmax_N, 0.0)
     scale = max(float(fmax.max()), 1.0)  # variables x = F / scale are O(1)
     pcsa = problem.pcsa_m2
+    stab = None
+    if stability is not None:
+        G, g0 = _stability_rows(problem, stability)
+        norm = np.maximum(np.linalg.norm(G, axis=1), 1e-12)  # unit rows: OSQP converges far better
+        stab = (G / norm[:, None] * scale, g0 / norm)
+    if method == "min-max-stress":
+        return _solve_min_max(problem, stability, scale, fmax, pcsa, stab, en, t0)
     if method == "sum-force2":
         w = np.ones(K)
     elif method == "sum-stress2":
         w = (pcsa.mean() / pcsa) ** 2
     else:
         w = (scale / np.where(fmax > 0, fmax, scale)) ** 2
-    n_var = K
     P = sp.diags(2.0 * w, format="csc")
-    q = np.zeros(n_var)
-    rows, lo, hi = [], [], []
-    # Moment equations (in N m, scaled): m^T x * scale = -M_ext
-    ma = np.zeros((3, n_var))
-    ma[:, :K] = problem.moment_arms_m.T * scale
-    rows.append(ma)
-    lo.append(-problem.external_moment_Nm)
-    hi.append(-problem.external_moment_Nm)
-    # Bounds 0 <= x <= fmax / scale.
-    box = np.zeros((K, n_var))
-    box[:, :K] = np.eye(K)
-    rows.append(box)
-    lo.append(np.zeros(K))
-    hi.append((fmax if stress_cap_Pa is None else np.minimum(fmax, stress_cap_Pa * pcsa)) / scale)
-    stab = None
-    if stability is not None:
-        G, g0 = _stability_rows(problem, stability)
-        norm = np.maximum(np.linalg.norm(G, axis=1), 1e-12)  # unit rows: OSQP converges far better
-        G, g0 = G / norm[:, None], g0 / norm
-        stab = (G * scale, g0)
-        rows.append(G * scale)
-        lo.append(np.full(len(G), -np.inf))
-        hi.append(g0)
-    if method == "min-max-stress":
-        return _solve_min_max(problem, stability, scale, fmax, pcsa, stab, en, t0)
+    q = np.zeros(K)
+    # Moment equations (in N m, scaled): m^T x * scale = -M_ext; bounds 0 <= x <= fmax / scale.
+    rows = [problem.moment_arms_m.T * scale, np.eye(K)]
+    lo = [-problem.external_moment_Nm, np.zeros(K)]
+    cap = fmax if stress_cap_Pa is None else np.minimum(fmax, stress_cap_Pa * pcsa)
+    hi = [-problem.external_moment_Nm, cap / scale]
+    if stab is not None:
+        rows.append(stab[0])
+        lo.append(np.full(len(stab[1]), -np.inf))
+        hi.append(stab[1])
     A = sp.csc_matrix(np.vstack(rows))
     solver = osqp.OSQP()
     settings = _SETTINGS

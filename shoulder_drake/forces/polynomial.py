@@ -8,7 +8,10 @@ solved by SciPy's SLSQP (sequential least squares programming, a
 general nonlinear-programming solver) with the exact gradient, started
 from the sum (F/Fmax)^2 solution of the same constraints, which OSQP
 provides and which is feasible.  Status: ``solved`` when SLSQP reports
-success and the moment residual is within 0.1 % (as for the QPs);
+success (or stops because its line search finds no descent, exit mode 8,
+at a point that satisfies the KKT conditions to ``KKT_TOL``: with the arm
+hanging the objective is ~1e-5 and rounding hides the decrease) and the
+moment residual is within 0.1 % (as for the QPs);
 ``infeasible`` when the QP start is (OSQP's certificate: the constraints
 are the same); ``not_converged`` otherwise, with SLSQP's message in
 ``details["solver_status"]``.
@@ -20,6 +23,7 @@ import time
 
 import numpy as np
 
+from .criteria import _balanced
 from .problem import ForceProblem
 from .results import ForceSolution, make_solution
 
@@ -72,12 +76,9 @@ def solve_polynomial(problem: ForceProblem, stability, start: ForceSolution, row
         cons.append({"type": "ineq", "fun": lambda a: (g_in - Ga @ a) / gs, "jac": lambda a: -Ga / gs[:, None]})
     a0 = np.clip(start.forces_N[idx] / fm, 0.0, 1.0)
     f0 = max(float(np.sum(a0 ** EXPONENT)), 1e-12)  # objective O(1) whatever the load
-    def run(x0):
-        return minimize(lambda a: float(np.sum(a ** EXPONENT)) / f0, x0,
-                        jac=lambda a: EXPONENT * a ** (EXPONENT - 1) / f0, bounds=[(0.0, 1.0)] * len(idx),
-                        constraints=cons, method="SLSQP", options={"maxiter": 500, "ftol": 1e-12})
-
-    res = run(a0)
+    res = minimize(lambda a: float(np.sum(a ** EXPONENT)) / f0, a0, jac=lambda a: EXPONENT * a ** (EXPONENT - 1) / f0,
+                   bounds=[(0.0, 1.0)] * len(idx), constraints=cons, method="SLSQP",
+                   options={"maxiter": 500, "ftol": 1e-12})
     kkt = None
     if not res.success and res.status == 8:
         # "Positive directional derivative for linesearch": SLSQP's line search found no descent, which
@@ -88,9 +89,7 @@ def solve_polynomial(problem: ForceProblem, stability, start: ForceSolution, row
         kkt = _kkt_residual(EXPONENT * a ** (EXPONENT - 1) / f0, A_r / scale, cone, a)
     F = np.zeros(problem.n)
     F[idx] = np.clip(res.x, 0.0, 1.0) * fm
-    ref = max(float(np.linalg.norm(problem.external_moment_Nm)), float(np.linalg.norm(F @ np.abs(problem.moment_arms_m))))
-    ok = (bool(res.success) or (kkt is not None and kkt <= KKT_TOL)) and \
-        np.linalg.norm(problem.residual(F)) <= max(1e-3 * ref, 1e-6)
+    ok = (bool(res.success) or (kkt is not None and kkt <= KKT_TOL)) and _balanced(problem, F)
     if rows is not None and ok:
         G, g0 = rows
         ok = bool(np.all(G @ F <= g0 + 1e-6 * max(1.0, float(np.abs(g0).max()))))

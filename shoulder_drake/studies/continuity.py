@@ -19,7 +19,9 @@ given every cause found in the data:
 * ``asfe completion`` -- ASFE's kept run was completed at one of the poses;
 * ``min-max set change`` -- min-max-stress: another set of segments sits at
   the maximum stress (the criterion is not smooth: its optimum moves to
-  another face of the feasible set).
+  another face of the feasible set);
+* ``min-max tie-break slack`` -- min-max-stress broke its ties within
+  another slack at one of the poses (its 1 % QP failed there).
 
 The first three are real discontinuities of the mechanics; the others are
 the force method's, and a jump with none of these causes is ``unexplained``.
@@ -36,7 +38,10 @@ its change in one sub-step at every level; a continuous change spreads.
 A jump whose every quantity spreads gets the cause ``continuous when
 refined`` and counts as explained: a steep slope, listed with its share.
 A change still in one sub-step at the last level, where the wrapper flags
-a loaded segment's route change, gets ``route change``.
+a loaded segment's route change, gets ``route change``.  A resampled study
+whose reactions at the interval's ends differ from the jump's (by more than
+0.5 % or 1 N) says nothing about it: the jump keeps its causes, plus
+``resampled ends differ``.
 """
 
 from __future__ import annotations
@@ -46,9 +51,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .._log import get_logger
 from .._repr import summary_repr
 from ..errors import InputError
 from .results import ElevationStudy
+
+log = get_logger(__name__)
 
 #: Causes that are discontinuities of the model itself, not of a force algorithm.
 REAL_CAUSES = ("route change", "saturation", "stability limit")
@@ -158,6 +166,8 @@ def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reacti
                 sa, sb = Fa / np.where(pcsa > 0, pcsa, np.inf), Fb / np.where(pcsa > 0, pcsa, np.inf)
                 if not np.array_equal(sa >= 0.999 * sa.max(), sb >= 0.999 * sb.max()):
                     causes.append("min-max set change")
+                if sols[k - 1].detail("tie_break") != sols[k].detail("tie_break"):
+                    causes.append("min-max tie-break slack")
             out.append(Jump(method=m, elevation_from_rad=a.elevation_rad, elevation_to_rad=b.elevation_rad,
                             joint_reaction_from_N=a.joint_reaction_N, joint_reaction_to_N=b.joint_reaction_N,
                             reaction_jump=bool(r_jump), segment=ids[j], segment_change_fraction=float(rel[j]),
@@ -165,9 +175,14 @@ def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reacti
     return tuple(out)
 
 
+def _same(x: float, y: float) -> bool:
+    """Two reactions of the same pose from two studies agree (to 0.5 % or 1 N: other warm starts)."""
+    return abs(x - y) <= max(1.0, 5e-3 * max(abs(x), abs(y)))
+
+
 def _wrapper_route_change(study: ElevationStudy, k: int, loaded: np.ndarray) -> bool:
-    """Did the wrapper flag a route change (relative to the pose before, :func:`..wrapping.sweep.flag_route_events`)
-    of a loaded segment at pose k of the study?"""
+    """Did the wrapper flag a route change of a loaded segment at pose k of the study (relative to the pose
+    before: :func:`~shoulder_drake.wrapping.sweep.flag_route_events`)?"""
     if not study.paths or k >= len(study.paths):
         return False
     paths = study.paths[k]
@@ -226,6 +241,13 @@ def refine_jumps(jumps: Sequence[Jump], resample: Callable[[Sequence[str], np.nd
                                  f"({np.degrees(el).round(4).tolist()} deg).") from None
             R = np.array([r.joint_reaction_N for r in sub])
             F = np.array([r.forces_N for r in sub])
+            j_from, j_to = jumps[k].joint_reaction_from_N, jumps[k].joint_reaction_to_N
+            if q is None and not (_same(R[0], j_from) and _same(R[-1], j_to)):
+                # The resampled study does not reproduce the jump's ends: it says nothing about this jump.
+                log.warning("refine_jumps: %s at %.4g-%.4g deg resampled to %.1f-%.1f N, the jump was %.1f-%.1f N; "
+                            "left as it was", jumps[k].method, np.degrees(a), np.degrees(b), R[0], R[-1], j_from, j_to)
+                final[k, -2] = float("inf")
+                continue
             if q is None:  # first level: the quantities over their limits between the ends
                 qs = [-1] if abs(R[-1] - R[0]) > max(reaction_fraction * max(R[0], R[-1]), reaction_floor_N) else []
                 qs += [int(i) for i in np.flatnonzero(np.abs(F[-1] - F[0]) > force_fraction * np.where(
@@ -252,6 +274,8 @@ def refine_jumps(jumps: Sequence[Jump], resample: Callable[[Sequence[str], np.nd
     for k, j in enumerate(jumps):
         causes = j.causes
         share = max(v for (kk, _), v in final.items() if kk == k)
+        if (k, -2) in final:
+            causes = causes + ("resampled ends differ",)
         if k in routed and "route change" not in causes:
             causes = tuple(c for c in causes if c != "unexplained") + ("route change",)
         if share <= REFINED_SHARE_MAX and not j.explained:

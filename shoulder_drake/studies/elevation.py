@@ -4,7 +4,7 @@ For each pose: wrap the muscles (warm-started sweep) -> muscle forces by
 each method under the arm weight (and an optional hand load), judged or
 constrained by the contact model's own stability ratios -> static
 equilibrium of the head on the glenoid (warm-started from the nearest
-solved force, in two chains over the processes: :mod:`..contact.batch`)
+solved force, in two chains over the processes: :mod:`~shoulder_drake.contact.batch`)
 for the head translation, contact area and pressure.  Every stage is
 timed and logged (logger ``shoulder_drake.studies.elevation``).  Thesis
 chapter 5 (Figs. 36-40).
@@ -61,7 +61,7 @@ DEFAULT_BODY_MASS_KG = 75.0
 #: Body masses a study accepts, kg (a typo such as 1e300 is refused).
 MASS_RANGE_KG = (10.0, 500.0)
 
-#: Worker processes for the wrapping and stability-table sweeps.
+#: Worker processes for the wrapping and stability-table sweeps and the equilibria (the figures: the CLI).
 DEFAULT_PROCESSES = 2
 
 STABILITY_CHOICES = ("ratio", "none")
@@ -220,8 +220,8 @@ def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: lis
 
 
 def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
-    """Equilibria (:func:`..contact.batch.solve_equilibria`: pose by pose, every method's force warm-started
-    from the nearest solved one, in two chains over the processes) and the study rows."""
+    """Equilibria (:func:`~shoulder_drake.contact.batch.solve_equilibria`: pose by pose, every method's
+    force warm-started from the nearest solved one, in two chains over the processes) and the study rows."""
     from ..contact.batch import solve_equilibria
 
     order = [(m, k) for k in range(len(s.poses)) for m in s.methods]
@@ -292,7 +292,8 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
         increasing compressions, N, used as given and clamped at the ends --
         ``(50.0,)`` gives the thesis's fixed limits measured at the cadaver
         protocol's 50 N
-    processes : worker processes for the wrapping and stability-ratio sweeps (>= 1)
+    processes : worker processes for the wrapping and stability-ratio sweeps and the equilibria (>= 1; the
+        results do not depend on it)
     cache : reuse stability tables cached on disk (same anatomy, articular
         parameters and frame)
 

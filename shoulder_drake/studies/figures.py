@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import positive_int
 from ..errors import InputError
 from ..resources import reference_rows, short_citation
 from .results import ElevationStudy, stress_and_activation_coincide
@@ -90,7 +91,8 @@ def write_figures(study: ElevationStudy, out: Path, *, processes: int = 1,
     ----------
     study : ElevationStudy
     out : folder
-    processes : 2 or more draws the figures in two worker processes (same files: drawing is
+    processes : int >= 1
+        2 or more draws the figures in two worker processes (the same files: drawing is
         deterministic); 1 draws them here
     names : which of :data:`FIGURES` to draw
 
@@ -98,6 +100,7 @@ def write_figures(study: ElevationStudy, out: Path, *, processes: int = 1,
     -------
     list of Path, in the order of :data:`FIGURES`
     """
+    processes = positive_int("processes", processes)
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
         raise InputError(f"names must be among {list(FIGURES)}, given {unknown}.")

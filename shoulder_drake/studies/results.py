@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Mapping
@@ -185,6 +185,12 @@ class ElevationStudy:
         object.__setattr__(self, "parameters", MappingProxyType(dict(self.parameters)))
         object.__setattr__(self, "timings_s", MappingProxyType(dict(self.timings_s)))
 
+    def __reduce__(self):
+        # The read-only mapping views do not pickle (spawned worker processes need the study): send dicts.
+        kw = {f.name: getattr(self, f.name) for f in fields(self)}
+        kw["parameters"], kw["timings_s"] = dict(self.parameters), dict(self.timings_s)
+        return (_study_from_fields, (kw,))
+
     def method_rows(self, method: str) -> list[StudyRow]:
         return [r for r in self.rows if r.method == method]
 
@@ -226,6 +232,10 @@ class ElevationStudy:
 
                 names += [p.name for p in write_figures(self, tmp, processes=processes)]
         return [Path(out) / n for n in names]
+
+
+def _study_from_fields(kw: dict) -> "ElevationStudy":
+    return ElevationStudy(**kw)
 
 
 def stress_and_activation_coincide(rows) -> bool:

@@ -42,7 +42,8 @@ def evaluate_field(coeffs, origin, spacing, outside_phi, points):  # pragma: no 
 
     Points whose 4 x 4 x 4 stencil leaves the grid get ``outside_phi`` plus
     their distance to the grid box and a zero gradient (the lower bound of
-    :meth:`.distance.DistanceField.evaluate`).
+    :meth:`.distance.DistanceField.evaluate`); a point with a NaN coordinate
+    gets NaN, one with an infinite coordinate +inf, both a zero gradient.
     """
     nx, ny, nz = coeffs.shape
     m = points.shape[0]
@@ -56,6 +57,11 @@ def evaluate_field(coeffs, origin, spacing, outside_phi, points):  # pragma: no 
     dz = np.empty(4)
     n = (nx, ny, nz)
     for p in range(m):
+        x0, x1, x2 = points[p, 0], points[p, 1], points[p, 2]
+        if not (np.isfinite(x0) and np.isfinite(x1) and np.isfinite(x2)):
+            # As the numpy reference: NaN for NaN, infinitely far for an infinite coordinate.
+            phi[p] = np.nan if (np.isnan(x0) or np.isnan(x1) or np.isnan(x2)) else np.inf
+            continue
         d2 = 0.0
         for a in range(3):
             lo = origin[a]

@@ -9,7 +9,7 @@ In numpy each pass cost a dozen array calls on a few hundred nodes, which
 dominated the solver's own time in a 100-pose sweep (issue 14).  Here the
 system is solved by block Cholesky elimination along the chain (the
 same factorisation LAPACK's banded ``pbsv`` computes, in another order);
-:func:`.solver._inner_numpy` is the readable reference and the test oracle.
+:func:`._string_reference.inner_numpy` is the readable reference and the test oracle.
 """
 
 from __future__ import annotations

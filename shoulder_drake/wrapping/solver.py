@@ -13,9 +13,11 @@ length lets nodes bunch and chords cut through the bone.)
 One sequential-QP iteration linearises the constraints, phi + g . d >= 0,
 and solves the QP for all segments at once with a primal-dual active-set
 loop whose equality constraints are enforced by a stiff quadratic penalty.
-All segments' nodes form one chain with breaks, so every linear system is a
-single symmetric banded solve (bandwidth 3 over 3 unknowns per node,
-LAPACK ``pbsv``), whatever the number of segments.  A per-segment trust
+All segments' nodes form one chain with breaks, so every linear system is
+block tridiagonal (3 x 3 blocks) and one block-Cholesky elimination along
+the chain solves it, whatever the number of segments (compiled:
+:mod:`._string_kernel`; :mod:`._string_reference` is the numpy version with
+LAPACK's banded ``pbsv``, the test oracle).  A per-segment trust
 radius bounds the step; nodes that end a step inside a body are projected
 back along the field gradient.  Stopping rule: the largest node step is
 below ``tol`` and no node is deeper than ``tol`` inside a body.
@@ -123,8 +125,8 @@ class SolveResult:
         Iterations until each segment stopped moving.
     converged : (K,) bool
     failed : (K,) bool
-        The segment's linear system was not positive definite (LAPACK
-        ``pbsv`` refused it, e.g. non-finite field gradients): it was
+        The segment's linear system was not positive definite (a block of
+        the chain solve, e.g. from non-finite field gradients): it was
         frozen at its last valid nodes and is never ``converged``.
     """
 
@@ -154,26 +156,6 @@ class Solved(NamedTuple):
     A_J: np.ndarray
     B_J: np.ndarray
     result: SolveResult
-
-
-def _banded(first: np.ndarray, D: np.ndarray) -> np.ndarray:
-    """Upper banded storage (4, 3M) of blockdiag(D) - 2 (node links) for a chain.
-
-    ``D`` (M, 3, 3) holds the diagonal blocks (the 4 I of 2L plus penalties);
-    node j couples to node j - 1 with -2 I unless it starts a segment.
-    """
-    M = len(D)
-    ab = np.zeros((4, 3 * M))
-    ab[3, 0::3] = D[:, 0, 0]
-    ab[3, 1::3] = D[:, 1, 1]
-    ab[3, 2::3] = D[:, 2, 2]
-    ab[2, 1::3] = D[:, 0, 1]
-    ab[2, 2::3] = D[:, 1, 2]
-    ab[1, 2::3] = D[:, 0, 2]
-    link = np.flatnonzero(~first)
-    for d in range(3):
-        ab[0, 3 * link + d] = -2.0
-    return ab
 
 
 def solve_strings(
@@ -329,55 +311,20 @@ _MAX_INNER = 12
 
 def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
     """The active-set QP of one SQP iteration, compiled (:mod:`._string_kernel`): (step (R, 3), the first
-    node whose block is not positive definite or -1); ``act`` (R, nb) is updated in place."""
+    node whose block is not positive definite or -1); ``act`` (R, nb) is updated in place.
+
+    The matrix 2 L + penalties is positive definite for any finite input, so a bad block means
+    non-finite gradients or distances; the caller marks that segment failed (an explicit status)
+    rather than raising, because one bad segment must not discard the others of the batch.
+    :func:`._string_reference.inner_numpy` is the readable reference.
+    """
     from ._string_kernel import inner_qp
 
+    if len(first) and not first[0]:  # the chain solve starts a string at the first row
+        raise SolverError("the rows of the string solver's inner QP must start with a segment's first node "
+                          "(an internal error; please report it).")
     return inner_qp(np.ascontiguousarray(first), np.ascontiguousarray(rhs0), np.ascontiguousarray(ph),
                     np.ascontiguousarray(gr), np.ascontiguousarray(cand), act, float(mu), float(tol), int(max_inner))
-
-
-def _inner_numpy(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
-    """:func:`_inner` in numpy with LAPACK's banded Cholesky (the reference the kernel is tested against)."""
-    R = len(first)
-    delta = np.zeros((R, 3))
-    for _ in range(max_inner):
-        D = np.broadcast_to(4.0 * np.eye(3), (R, 3, 3)).copy()
-        rhs = rhs0.copy()
-        for b in range(ph.shape[1]):
-            m = act[:, b]
-            n = gr[m, b]
-            D[m] += mu * n[:, :, None] * n[:, None, :]
-            rhs[m] -= mu * n * ph[m, b][:, None]
-        _, sol, info = _pbsv(_banded(first, D), rhs.reshape(-1, 1), lower=0, overwrite_ab=1, overwrite_b=1)
-        if info != 0:
-            if info < 0:
-                _failed_segment(info, np.zeros(0, int))
-            return delta, (info - 1) // 3
-        delta = sol.reshape(-1, 3)
-        lin = ph + np.einsum("mbk,mk->mb", gr, delta)  # predicted phi after the step
-        new_act = (act & (lin < 1e-12)) | (cand & ~act & (lin < -tol))
-        if np.array_equal(new_act, act):
-            break
-        act[:] = new_act
-    return delta, -1
-
-
-def _failed_segment(info: int, seg: np.ndarray) -> int:
-    """The segment whose block of the banded system LAPACK could not factorise.
-
-    ``info > 0`` from ``pbsv`` is the order of the first leading minor that
-    is not positive definite: unknown ``info - 1``, i.e. node ``(info - 1) // 3``
-    of the rows being solved.  The matrix 2L + penalties is positive definite
-    for any finite input, so this only happens with non-finite gradients or
-    distances; it is reported as a failed segment (an explicit status, the
-    house rule for solver failures) rather than raised, because one bad
-    segment must not discard the other segments of the batch.  ``info < 0``
-    (an illegal argument) is a programming error and raises.
-    """
-    if info < 0:
-        raise SolverError(f"LAPACK dpbsv rejected argument {-info} of the string solver's banded system "
-                          "(an internal error; please report it).")
-    return int(seg[(info - 1) // 3])
 
 
 def string_path(fields: Sequence["DistanceField"], A: np.ndarray, B: np.ndarray, n_nodes: int = 48,
@@ -416,7 +363,5 @@ def string_path(fields: Sequence["DistanceField"], A: np.ndarray, B: np.ndarray,
     pts = np.vstack([A, res.nodes, B])
     return pts, float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), bool(res.converged[0])
 
-
-from scipy.linalg.lapack import dpbsv as _pbsv  # noqa: E402  (LAPACK banded Cholesky solve)
 
 __all__ = ["Chain", "SolverSettings", "SolveResult", "Solved", "solve_strings", "string_path", "BodyEval"]

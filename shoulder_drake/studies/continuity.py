@@ -135,11 +135,10 @@ def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reacti
         for k in range(1, len(rows)):
             a, b = rows[k - 1], rows[k]
             Fa, Fb = np.asarray(a.forces_N), np.asarray(b.forces_N)
-            rel = np.abs(Fb - Fa) / np.where(fmax > 0, fmax, 1.0)
+            r_jump, rel, f_jump = _over_limits(a.joint_reaction_N, b.joint_reaction_N, Fa, Fb, fmax,
+                                               reaction_fraction, reaction_floor_N, force_fraction)
             j = int(np.argmax(rel))
-            lim = max(reaction_fraction * max(a.joint_reaction_N, b.joint_reaction_N), reaction_floor_N)
-            r_jump = abs(b.joint_reaction_N - a.joint_reaction_N) > lim
-            if not (r_jump or rel[j] > force_fraction):
+            if not (r_jump or f_jump.any()):
                 continue
             causes = []
             loaded = (Fa > 1.0) | (Fb > 1.0)
@@ -173,6 +172,15 @@ def find_jumps(study: ElevationStudy, *, reaction_fraction: float = 0.15, reacti
                             reaction_jump=bool(r_jump), segment=ids[j], segment_change_fraction=float(rel[j]),
                             causes=tuple(causes) or ("unexplained",)))
     return tuple(out)
+
+
+def _over_limits(R_a: float, R_b: float, F_a: np.ndarray, F_b: np.ndarray, fmax: np.ndarray,
+                 reaction_fraction: float, reaction_floor_N: float, force_fraction: float):
+    """The jump rule between two samples: (reaction change over its limit, each segment's change over its
+    Fmax (K,), segments over their limit (K,) bool)."""
+    rel = np.abs(np.asarray(F_b) - np.asarray(F_a)) / np.where(fmax > 0, fmax, np.inf)
+    r_over = abs(R_b - R_a) > max(reaction_fraction * max(R_a, R_b), reaction_floor_N)
+    return bool(r_over), rel, rel > force_fraction
 
 
 def _same(x: float, y: float) -> bool:
@@ -249,9 +257,9 @@ def refine_jumps(jumps: Sequence[Jump], resample: Callable[[Sequence[str], np.nd
                 final[k, -2] = float("inf")
                 continue
             if q is None:  # first level: the quantities over their limits between the ends
-                qs = [-1] if abs(R[-1] - R[0]) > max(reaction_fraction * max(R[0], R[-1]), reaction_floor_N) else []
-                qs += [int(i) for i in np.flatnonzero(np.abs(F[-1] - F[0]) > force_fraction * np.where(
-                    fmax > 0, fmax, np.inf))]
+                r_over, _, f_over = _over_limits(R[0], R[-1], F[0], F[-1], fmax, reaction_fraction,
+                                                 reaction_floor_N, force_fraction)
+                qs = ([-1] if r_over else []) + [int(i) for i in np.flatnonzero(f_over)]
                 qs = qs or [-1]
             else:
                 qs = [q]

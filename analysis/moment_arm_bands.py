@@ -15,6 +15,11 @@ in rotation, + internal).  Wrong sign: every study agrees on the sign with
 |value| >= 5 mm and the model has the other.  Also the thesis's statement
 that the biceps long head (BICL) abducts in the scapular plane at 0-60 deg.
 
+``--joint`` checks the one-joint model instead of the default: the warped
+scapula (``load_anatomy(warp_scapula=True)``), the articular obstacles and the
+sheaths (``WrapOptions(articular=ArticularParameters(), sheaths=True)``),
+written by default to ``analysis/figures/moment_arm_bands_joint``.
+
 Writes into ``--out`` (default ``analysis/figures/moment_arm_bands``):
 ``moment_arm_bands_<muscle>.png`` (one per muscle, both planes where T8 has
 them: model every ``--step-deg`` as a line, the verdict values at the T8
@@ -35,6 +40,7 @@ import numpy as np
 import shoulder_drake as sd
 from _plotting import panel_grid, parser, plt
 from shoulder_drake._json import dumps
+from shoulder_drake.anatomy.articular import ArticularParameters
 from shoulder_drake.wrapping.bands import PLANES, ROW_COLUMNS, BandCheck, moment_arm_bands, read_t8
 
 XLABEL = {"scaption": "GH elevation, scapular plane (deg)", "rotation": "axial rotation at the side (deg, + internal)"}
@@ -168,9 +174,15 @@ def main(argv=None) -> int:
     ap.add_argument("--step-deg", type=float, default=5.0, metavar="DEG",
                     help="sampling of the model curves in the figures (default 5)")
     ap.add_argument("--processes", type=int, default=1, help="worker processes of the sweeps")
+    ap.add_argument("--joint", action="store_true",
+                    help="the one-joint model: warped scapula, articular obstacles, sheaths (opt-in, issue 12)")
     args = ap.parse_args(argv)
+    if args.joint and args.out == Path("analysis/figures/moment_arm_bands"):
+        args.out = Path("analysis/figures/moment_arm_bands_joint")
     args.out.mkdir(parents=True, exist_ok=True)
-    check = moment_arm_bands(sd.load_anatomy(), processes=args.processes, step_rad=math.radians(args.step_deg))
+    anatomy = sd.load_anatomy(warp_scapula=args.joint)
+    options = sd.WrapOptions(articular=ArticularParameters(), sheaths=True) if args.joint else None
+    check = moment_arm_bands(anatomy, options, processes=args.processes, step_rad=math.radians(args.step_deg))
     with open(args.out / "moment_arm_bands.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(ROW_COLUMNS))
         w.writeheader()
@@ -180,7 +192,9 @@ def main(argv=None) -> int:
                        "rotation: axial component, + internal)",
                "t8_sources": sorted({r.source for r in read_t8()}),
                "digitised_from": "Hik & Ackland 2019, J Anat (re-plots of the primaries, 15 deg steps, about +-1 mm)",
-               "curve_step_deg": args.step_deg, "version": sd.__version__, **check.summary()}
+               "curve_step_deg": args.step_deg, "version": sd.__version__,
+               "model": ("one joint: load_anatomy(warp_scapula=True), WrapOptions(articular=ArticularParameters(), "
+                         "sheaths=True)") if args.joint else "default", **check.summary()}
     (args.out / "moment_arm_bands_summary.json").write_text(dumps(summary) + "\n")
     _figures(check, args.out)
     print("\n".join(summary_lines(check)))

@@ -1,8 +1,8 @@
 """Joint geometry for the wrapping stage (issue 12, in progress): head cap, socket, sheaths, scapula warp.
 
 These pieces are opt-in for now (``WrapOptions(articular=..., sheaths=True)``,
-``load_anatomy(warp_scapula=True)``); the tests check their geometry, not the
-paths they will give.
+``load_anatomy(warp_scapula=True)``); the tests check their geometry and, with
+all three on, the biceps long head's route (the thesis: it abducts at 0-60 deg).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 import shoulder_drake as sd
 from shoulder_drake.anatomy.articular import HEAD_CAP_HALF_ANGLE_RAD, ArticularParameters, HeadCap, socket_solid
 from shoulder_drake.anatomy.sheaths import Sheath
-from shoulder_drake.errors import InputError
+from shoulder_drake.errors import InputError, ModelError
 from shoulder_drake.wrapping.obstacles import Socket, _boundary
 
 
@@ -86,31 +86,59 @@ def test_field_sampling_unites_bone_and_solids(anatomy):
     assert np.allclose(both, np.minimum(bone, cap.signed_distance(pts)))
 
 
-def test_sheath_holds_inside_and_opens_as_a_funnel():
-    sh = Sheath(name="t", body="humerus", segments=("X",), p_top=np.zeros(3), p_bottom=np.array([0, 0, -0.04]),
-                radius_m=2.5e-3)
-    pts = np.array([[0, 0, -0.02], [0.002, 0, -0.02], [0.004, 0, -0.02], [0.004, 0, 0.005]])
+def test_sheath_holds_inside_opens_as_a_funnel_and_lets_go():
+    sh = Sheath(name="t", body="humerus", segments=("X",), centre_line=np.array([[0, 0, 0], [0, 0, -0.04]]),
+                radius_m=2.5e-3, funnel_slope=0.5, funnel_length_m=6e-3)
+    pts = np.array([[0, 0, -0.02], [0.002, 0, -0.02], [0.004, 0, -0.02], [0.004, 0, 0.002], [0.03, 0, 0.0059],
+                    [0.0, 0, 0.0061]])
     phi, g = sh.evaluate(pts)
     assert phi[0] == pytest.approx(2.5e-3) and phi[1] == pytest.approx(0.5e-3) and phi[2] < 0
-    assert phi[3] > 0  # 5 mm beyond the end the cone has opened to 5 mm
-    # Gradients against central differences.
+    # 2 mm beyond the end: r = 2.5 + 0.5 * 2 / (1 - 2 / 6) = 4 mm.
+    assert phi[3] == pytest.approx(0.0, abs=1e-12)
+    assert phi[4] > 0  # near the funnel's end its radius has grown without bound
+    assert phi[5] == 1.0 and np.all(g[5] == 0)  # beyond it the sheath holds nothing
+    assert list(sh.holds(pts)) == [True, True, True, False, False, False]
+    # Gradients against central differences (away from the funnel's end).
     h = 1e-7
     for k in range(3):
         e = np.zeros(3)
         e[k] = h
-        fd = (sh.evaluate(pts + e)[0] - sh.evaluate(pts - e)[0]) / (2 * h)
-        assert np.allclose(fd, g[:, k], atol=1e-5)
+        fd = (sh.evaluate(pts[:4] + e)[0] - sh.evaluate(pts[:4] - e)[0]) / (2 * h)
+        assert np.allclose(fd, g[:4, k], atol=1e-5)
+
+
+def test_a_bent_sheath_is_the_union_of_its_pieces():
+    # An L-shaped centre line: inside either arm, and round the bend, the tunnel holds; outside both it does not.
+    sh = Sheath(name="L", body="humerus", segments=("X",),
+                centre_line=np.array([[0.02, 0, 0], [0, 0, 0], [0, 0, -0.02]]), radius_m=2e-3)
+    pts = np.array([[0.01, 0.001, 0], [0, 0.001, -0.01], [0.001, 0.001, -0.001], [0.01, 0, -0.01]])
+    phi, _ = sh.evaluate(pts)
+    assert phi[0] == pytest.approx(1e-3) and phi[1] == pytest.approx(1e-3) and phi[2] > 0 and phi[3] < 0
+    with pytest.raises(ModelError):
+        Sheath(name="bad", body="humerus", segments=("X",), centre_line=np.zeros((1, 3)), radius_m=2e-3)
 
 
 def test_bicipital_groove_is_found_on_the_anterior_proximal_humerus(anatomy):
+    from shoulder_drake.anatomy.sheaths import GROOVE_TENDON_RADIUS_M, PULLEY_ARC_RAD
+
     (groove,) = anatomy.sheaths
     assert groove.segments == ("BICL",) and groove.body == "humerus"
-    assert groove.p_top[2] > groove.p_bottom[2] and 0.03 < groove.length_m < 0.05
-    for p in (groove.p_top, groove.p_bottom):
+    C = groove.centre_line
+    top, bottom = C[-2], C[-1]  # the groove proper: its last piece
+    assert top[2] > bottom[2] and 0.03 < np.linalg.norm(bottom - top) < 0.05
+    for p in (top, bottom):
         assert p[1] > 0.005  # anterior
         # The tendon's centre line lies just outside the bone, in the groove.
         d = anatomy.humerus.closest(p[None])[1][0]
         assert 0.5e-3 < d < 4e-3
+    # Above the groove, the pulley follows the head at its radius plus the tendon's, over PULLEY_ARC_RAD.
+    arc = C[:-1]
+    r = np.linalg.norm(arc, axis=1)
+    assert r[0] == pytest.approx(anatomy.head_radius_m + GROOVE_TENDON_RADIUS_M, abs=1e-9)
+    assert np.all(np.diff(r) * np.sign(r[-1] - r[0]) >= -1e-12)  # monotone blend
+    cosang = arc[0] @ arc[-1] / (r[0] * r[-1])
+    assert math.acos(cosang) == pytest.approx(PULLEY_ARC_RAD, abs=1e-9)
+    assert arc[0][2] > top[2]  # it rises over the head
 
 
 def test_scapula_warp_carries_the_table_origins_and_keeps_the_socket():
@@ -135,3 +163,44 @@ def test_articular_parameters_are_checked():
                dict(cartilage_thickness_m=0.0), dict(labrum_gap_deg=(10.0,))):
         with pytest.raises(InputError):
             ArticularParameters(**kw)
+
+
+def test_biceps_long_head_runs_over_the_head_and_abducts_in_the_one_joint_model():
+    """With the warped scapula, the articular obstacles and the groove's sheath with its pulley, BICL
+    converges and abducts in the scapular plane at 0, 15 and 30 deg (issue 12).  Before the sheath's
+    funnel ended and its steps were judged in cycles, it did not converge at rest (a two-state cycle at
+    the groove's mouth) and the endless cone held it across the whole head; without the pulley it ran
+    medially round the head and adducted (-7 mm at 0 deg)."""
+    a = sd.load_anatomy(warp_scapula=True)
+    opts = sd.WrapOptions(articular=ArticularParameters(), sheaths=True)
+    res = sd.wrap_many(a, [sd.Pose.from_degrees(0, e, 0) for e in (0, 15, 30)], "BICL", opts, progress=False)
+    for r in res:
+        (p,) = r.paths
+        assert p.converged, r.pose.degrees
+        assert p.moment_arms_m[0] > 5e-3, (r.pose.degrees, p.moment_arms_m)
+        # The tendon stays outside both bones and inside its groove between the tubercles.
+        assert p.min_clearance_m > -1e-4
+        (groove,) = a.sheaths
+        held = groove.holds(np.asarray(p.points) @ r.pose.R_JH)
+        assert held.sum() >= 10
+
+
+def test_insertions_buried_in_the_head_cap_get_a_clearance_ball(anatomy):
+    """The cap's taper stands up to 2.2 mm proud of the tuberosities at the cuff's insertions: those
+    segments get a ball cut from the humerus body around the insertion (a string cannot start inside an
+    obstacle); without the articular obstacles no insertion is buried."""
+    from shoulder_drake.wrapping.wrapper import INSERTION_CLEARANCE_M, Wrapper
+
+    w = Wrapper(anatomy, sd.WrapOptions(articular=ArticularParameters()))
+    buried = [mid for mid, c in zip(w.ids, w.insertion_holes) if not np.isnan(c[0])]
+    depth = anatomy.head_cap.signed_distance(w.A_H)
+    assert buried == [mid for mid, d in zip(w.ids, depth) if d < 0] and buried
+    assert -depth.min() < INSERTION_CLEARANCE_M
+    assert np.isnan(Wrapper(anatomy).insertion_holes).all()
+    paths = sd.wrap(anatomy, sd.Pose.from_degrees(0, 30, 0), buried, sd.WrapOptions(articular=ArticularParameters()))
+    for p in paths:
+        assert p.converged, p.id
+        # Outside the clearance ball the string stays outside the cap.
+        P = np.asarray(p.points) @ paths.pose.R_JH
+        far = np.linalg.norm(P - w.A_H[w.ids.index(p.id)], axis=1) > INSERTION_CLEARANCE_M
+        assert anatomy.head_cap.signed_distance(P[far]).min() > -1e-4, p.id

@@ -288,7 +288,7 @@ def _build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndar
     sheaths: tuple[Sheath, ...] = ()
     if any(r.id == "BICL" for r in rows):
         try:
-            sheaths = (bicipital_groove(humerus.refined_vertices, humerus.refined_faces),)
+            sheaths = (bicipital_groove(humerus.refined_vertices, humerus.refined_faces, head_radius_m=head.radius),)
         except ModelError as exc:  # a mesh without a recognisable groove: BICL runs free, and we say so
             _log.warning("%s; the biceps long head is not held in a groove", exc)
     scapula = BoneMesh.build("scapula", sv_c @ R_s.T, s_raw.faces, str(s_path), hashes[1])

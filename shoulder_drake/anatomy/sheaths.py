@@ -35,6 +35,9 @@ GROOVE_SECTOR_RAD = (float(np.radians(-40.0)), float(np.radians(50.0)))
 GROOVE_TENDON_RADIUS_M = 2.0e-3
 #: Radius of the tunnel the tendon's centre line may move in (the groove's width and the ligament), m.
 GROOVE_TUNNEL_RADIUS_M = 2.5e-3
+#: Arc of the biceps pulley over the head, rad: beyond the groove's top the tunnel follows the head
+#: (at its radius plus the tendon's) along the great circle that continues the groove, this far.
+PULLEY_ARC_RAD = float(np.radians(30.0))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -43,49 +46,97 @@ class Sheath:
 
     name : str; body : ``humerus`` (frame H) or ``scapula`` (frame J)
     segments : ids of the segments it holds
-    p_top, p_bottom : (3,) ends of its centre line
+    centre_line : (n, 3), n >= 2, the tunnel's centre line as a polyline from its top to its bottom
+        (straight for a groove, bent where a pulley turns the tendon)
     radius_m : tunnel radius
-    funnel_slope : beyond each end the tunnel opens as a cone, its radius growing by this much per unit
-        length along the axis (a cone, not a curved funnel: its linearised constraint is exact along
-        the axis, so the solver does not overshoot at the mouths)
+    funnel_slope : beyond each end the tunnel opens as a funnel whose radius grows at this rate per unit
+        length along the end's axis at the mouth
+    funnel_length_m : the funnel's radius becomes infinite this far beyond each end, m, so the sheath
+        lets the tendon go continuously (``r = R + slope * o / (1 - o / funnel_length_m)`` at a distance
+        ``o`` beyond the end); further out it holds nothing.  A cone without an end would hold the
+        tendon far from the sheath, e.g. BICL across the whole humeral head.
     """
 
     name: str
     body: str
     segments: tuple[str, ...]
-    p_top: np.ndarray
-    p_bottom: np.ndarray
+    centre_line: np.ndarray
     radius_m: float
     funnel_slope: float = 0.5
+    funnel_length_m: float = 6e-3
 
     __repr__ = summary_repr
 
+    def __post_init__(self) -> None:
+        c = np.asarray(self.centre_line, float)
+        if c.ndim != 2 or c.shape[1] != 3 or len(c) < 2 or not np.all(np.isfinite(c)):
+            raise ModelError(f"Sheath {self.name!r}: centre_line must be (n >= 2, 3) finite, given shape {c.shape}.")
+        if np.any(np.linalg.norm(np.diff(c, axis=0), axis=1) <= 0):
+            raise ModelError(f"Sheath {self.name!r}: centre_line has repeated points.")
+        object.__setattr__(self, "centre_line", readonly(c))
+
+    @property
+    def p_top(self) -> np.ndarray:
+        return self.centre_line[0]
+
+    @property
+    def p_bottom(self) -> np.ndarray:
+        return self.centre_line[-1]
+
     @property
     def length_m(self) -> float:
-        return float(np.linalg.norm(self.p_bottom - self.p_top))
+        return float(np.linalg.norm(np.diff(self.centre_line, axis=0), axis=1).sum())
 
     def key(self) -> tuple:
-        return (self.name, self.body, self.segments, tuple(np.round(self.p_top, 12)),
-                tuple(np.round(self.p_bottom, 12)), self.radius_m, self.funnel_slope)
+        return (self.name, self.body, self.segments, tuple(np.round(self.centre_line, 12).ravel()), self.radius_m,
+                self.funnel_slope, self.funnel_length_m)
+
+    def _pieces(self, p: np.ndarray):
+        """Per polyline piece k: phi (m, k) of its tube (capsule; the end pieces open as funnels) and the
+        gradient (m, k, 3), and whether the point lies beyond the end of an end piece (m, k)."""
+        C = self.centre_line
+        a = C[:-1]
+        t = C[1:] - a
+        L = np.linalg.norm(t, axis=1)
+        t = t / L[:, None]
+        n = len(a)
+        s = np.einsum("mkj,kj->mk", p[:, None, :] - a[None], t)
+        lo = np.zeros(n)
+        hi = L.copy()
+        lo[0], hi[-1] = -np.inf, np.inf  # the end pieces extend along their axis into the funnels
+        sc = np.clip(s, lo, hi)
+        out = np.maximum(0.0, np.maximum(-sc, sc - L))  # distance beyond the nearer end, on an end piece
+        free = out >= self.funnel_length_m
+        q = np.maximum(np.where(free, 0.0, 1.0 - out / self.funnel_length_m), 1e-12)
+        r = self.radius_m + self.funnel_slope * out / q
+        dr = np.where(out > 0, self.funnel_slope / (q * q), 0.0) * np.where(sc < 0, -1.0, 1.0)
+        perp = p[:, None, :] - (a[None] + sc[..., None] * t[None])
+        dist = np.linalg.norm(perp, axis=2)
+        grad = dr[..., None] * t[None] - perp / np.maximum(dist, 1e-12)[..., None]
+        # Beyond the funnel a piece holds nothing: a large distance, no gradient.
+        phi = np.where(free, 1.0, r - dist)
+        grad[free] = 0.0
+        return phi, grad, out > 0
 
     def evaluate(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """phi (m,) = allowed radius - distance to the centre line (>= 0 inside), and its gradient (m, 3)."""
+        """phi (m,) = allowed radius - distance to the centre line (>= 0 inside), and its gradient (m, 3).
+
+        The tunnel is the union of its pieces' tubes, so phi is their largest."""
         p = np.asarray(points, float)
-        t = self.p_bottom - self.p_top
-        L = float(np.linalg.norm(t))
-        t = t / L
-        s = (p - self.p_top) @ t
-        out = np.maximum(0.0, np.maximum(-s, s - L))  # distance beyond the nearer end
-        r = self.radius_m + self.funnel_slope * out
-        dr = np.where(out > 0, self.funnel_slope, 0.0) * np.where(s < 0, -1.0, 1.0)
-        perp = p - (self.p_top + s[:, None] * t)  # to the (extended) centre line
-        dist = np.linalg.norm(perp, axis=1)
-        phi = r - dist
-        grad = dr[:, None] * t - perp / np.maximum(dist, 1e-12)[:, None]
-        return phi, grad
+        phi, grad, _ = self._pieces(p)
+        k = np.argmax(phi, axis=1)
+        i = np.arange(len(p))
+        return phi[i, k], grad[i, k]
+
+    def holds(self, points: np.ndarray) -> np.ndarray:
+        """(m,) bool: the point lies along the tunnel proper (its nearest piece's span), not in a funnel."""
+        p = np.asarray(points, float)
+        phi, _, beyond = self._pieces(p)
+        return ~beyond[np.arange(len(p)), np.argmax(phi, axis=1)]
 
 
-def bicipital_groove(vertices_H: np.ndarray, faces: np.ndarray, segments: tuple[str, ...] = ("BICL",)) -> Sheath:
+def bicipital_groove(vertices_H: np.ndarray, faces: np.ndarray, segments: tuple[str, ...] = ("BICL",),
+                     head_radius_m: float | None = None) -> Sheath:
     """The bicipital groove's tunnel, found on a humerus mesh in H (module docstring).
 
     Raises
@@ -136,8 +187,25 @@ def bicipital_groove(vertices_H: np.ndarray, faces: np.ndarray, segments: tuple[
     out -= (out @ axis) * axis
     out /= np.linalg.norm(out)
     lift = GROOVE_TENDON_RADIUS_M * out
-    return Sheath(name="bicipital groove", body="humerus", segments=tuple(segments), p_top=readonly(top + lift),
-                  p_bottom=readonly(bottom + lift), radius_m=GROOVE_TUNNEL_RADIUS_M)
+    line = np.array([top + lift, bottom + lift])
+    if head_radius_m is not None:
+        line = np.vstack([_pulley_arc(top + lift, -axis, float(head_radius_m) + GROOVE_TENDON_RADIUS_M)[::-1],
+                          line[1:]])
+    return Sheath(name="bicipital groove", body="humerus", segments=tuple(segments), centre_line=line,
+                  radius_m=GROOVE_TUNNEL_RADIUS_M)
+
+
+def _pulley_arc(p0: np.ndarray, up: np.ndarray, radius_m: float, n: int = 8) -> np.ndarray:
+    """(n + 1, 3) the pulley's centre line: from the groove's top ``p0`` over the head (centred at H's
+    origin) along the great circle that continues the groove's direction ``up``, for
+    ``PULLEY_ARC_RAD``; its distance from the centre blends from ``|p0|`` to ``radius_m``."""
+    r0 = float(np.linalg.norm(p0))
+    nrm = p0 / r0
+    v = up - (up @ nrm) * nrm
+    v /= np.linalg.norm(v)
+    th = np.linspace(0.0, PULLEY_ARC_RAD, n + 1)
+    rad = r0 + (radius_m - r0) * th / PULLEY_ARC_RAD
+    return rad[:, None] * (np.cos(th)[:, None] * nrm + np.sin(th)[:, None] * v)
 
 
 __all__ = ["Sheath", "bicipital_groove", "GROOVE_TENDON_RADIUS_M", "GROOVE_TUNNEL_RADIUS_M"]

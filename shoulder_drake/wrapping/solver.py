@@ -19,8 +19,15 @@ the chain solves it, whatever the number of segments (compiled:
 :mod:`._string_kernel`; :mod:`._string_reference` is the numpy version with
 LAPACK's banded ``pbsv``, the test oracle).  A per-segment trust
 radius bounds the step; nodes that end a step inside a body are projected
-back along the field gradient.  Stopping rule: the largest node step is
-below ``tol`` and no node is deeper than ``tol`` inside a body.
+back along the field gradient.  Where the constraints are not smooth (two
+bodies meeting in a crease, a sheath's mouth) the plain step can cycle
+between two active sets: a segment whose steps turn back three times in a
+row has its steps judged by an exact-penalty merit (string energy plus
+penetration depths), a step that does not lower it being undone and the
+segment's trust radius halved.  Stopping rule: the largest full QP step is
+below ``tol`` (or, for a segment whose cycle was broken, its steps stay
+under 10 um while its merit stalls) and no node is deeper than ``10 tol``
+inside a body.
 
 Entry points: :func:`solve_strings` relaxes a batch of strings given as a
 :class:`Chain` against arbitrary body evaluators (the wrapper calls it
@@ -255,6 +262,10 @@ def solve_strings(
             X[m] -= (phi[m, b] / np.maximum((g * g).sum(1), 1e-12))[:, None] * g * 1.05
         evaluate(np.flatnonzero(deep.any(axis=1)))
     active = phi < 1e-9
+    trust = np.full(K, settings.trust_m)
+    last_step = np.zeros((M, 3))
+    cut = np.zeros(K, bool)  # the segment has had a step rejected
+    flips = np.zeros(K, np.int64)  # consecutive steps that turned back
     for it in range(settings.max_iterations):
         moving = ~converged & ~failed
         if not moving.any():
@@ -270,7 +281,7 @@ def solve_strings(
         rhs0 = -2.0 * (2.0 * Xr - prev_all - next_all)
         ph, gr = phi[rows], grad[rows]
         cand = ph < settings.active_margin_m
-        act = active[rows]
+        act = active[rows].copy()
         delta, bad_node = _inner(first, rhs0, ph, gr, cand, act, mu, tol, _MAX_INNER)
         bad = -1 if bad_node < 0 else int(seg[bad_node])
         if bad >= 0:
@@ -280,13 +291,13 @@ def solve_strings(
             failed[bad] = True
             iterations[bad] = it + 1
             continue
-        active[rows] = act
         # Per-segment trust radius.
         step = np.linalg.norm(delta, axis=1)
         seg_max = np.zeros(K)
         np.maximum.at(seg_max, seg, step)
-        scale = np.minimum(1.0, settings.trust_m / np.maximum(seg_max, 1e-300))
+        scale = np.minimum(1.0, trust / np.maximum(seg_max, 1e-300))
         delta *= scale[seg][:, None]
+        X_old, phi_old = Xr.copy(), ph.copy()
         X[rows] += delta
         evaluate(rows, np.linalg.norm(delta, axis=1))
         # Project nodes that went inside back onto the surface (one Newton step per body).
@@ -297,16 +308,87 @@ def solve_strings(
                 g = grad[m, b]
                 X[m] -= (phi[m, b] / np.maximum((g * g).sum(1), 1e-12))[:, None] * g
             evaluate(rows[inside.any(axis=1)])
+        # Steps that keep turning back on the last one (the sign of a cycle: with non-smooth
+        # constraints, two bodies meeting in a crease or a sheath's mouth, the plain step can flip
+        # between two active sets for ever) are accepted only if they lower the segment's
+        # exact-penalty merit (string energy plus penetration depths); otherwise the step is undone
+        # and the segment's trust radius cut to half of it.  Other steps are taken as they come
+        # (judging every step by the merit slows the common case down: the projection after a step
+        # along a curved surface can raise it a little).
+        prev = last_step[rows]
+        dot, prev2, now2 = (np.bincount(seg, weights=v, minlength=K)
+                            for v in ((delta * prev).sum(1), (prev * prev).sum(1), (delta * delta).sum(1)))
+        reverses = dot < -_REVERSAL_COS * np.sqrt(prev2 * now2)
+        flips = np.where(reverses & moving, flips + 1, np.where(moving, 0, flips))
+        tiny = seg_max * scale < tol
+        ok = (flips < _CYCLE_FLIPS) | tiny | ~moving
+        need = moving & ~tiny & ((flips >= _CYCLE_FLIPS) | cut)  # the merit only where a step is judged
+        settled = np.zeros(K, bool)
+        if need.any():
+            sub = need[seg]
+            m_old = _merit(chain, rows[sub], X_old[sub], phi_old[sub], A, B, K, tol)
+            m_new = _merit(chain, rows[sub], X[rows[sub]], phi[rows[sub]], A, B, K, tol)
+            ok |= need & (m_new <= m_old + _MERIT_SLACK)
+            # A segment that has had a step rejected, whose steps stay below STALL_STEP_TOLS x tol while
+            # its merit falls by a relative MERIT_RTOL or less, is converged too: those steps move its
+            # length by less than 1e-10 m (a cycle broken by the trust radius converges only linearly).
+            settled = need & ok & cut & (m_old - m_new < _MERIT_RTOL * m_old) & (seg_max < _STALL_STEP_TOLS * tol)
+        undo = ~ok[seg]
+        if undo.any():
+            r_ = rows[undo]
+            X[r_] = X_old[undo]
+            evaluate(r_)  # rare: the fields again rather than a copy of every gradient each iteration
+        act[undo] = active[rows][undo]
+        active[rows] = act
+        keep = ok[seg]
+        last_step[rows[keep]] = delta[keep]
+        taken = seg_max * scale
+        cut |= moving & ~ok
+        grow = moving & ok & cut & (scale < 1.0)  # an accepted step the radius cut short
+        trust = np.where(moving & ~ok, 0.5 * taken, np.where(grow, np.minimum(settings.trust_m, 2.0 * trust), trust))
         depth = np.zeros(K)
         np.maximum.at(depth, seg, np.maximum(0.0, -phi[rows].min(axis=1)))
         iterations[moving] = it + 1
-        converged |= moving & (seg_max * scale < tol) & (depth < 10 * tol)
+        # Converged on the full QP step (not the trust-limited one, which a shrinking radius makes small).
+        converged |= moving & ok & ((seg_max < tol) | settled) & (depth < 10 * tol)
     evaluate(everything)  # exact distances everywhere for the caller (contacts, clearance)
     return SolveResult(nodes=X, phi=phi.copy(), iterations=iterations, converged=converged, failed=failed)
 
 
 #: Active-set passes per SQP iteration at the most.
 _MAX_INNER = 12
+#: Weight of the penetration depth in the step-acceptance merit, m^2 per m: larger than any
+#: contact multiplier of the string energy (at most 4 x node spacing, ~1e-2).
+_MERIT_WEIGHT = 1.0
+#: A step may raise the merit by this much (round-off of the energy sums), m^2.
+_MERIT_SLACK = 1e-15
+#: A step whose cosine with the last one is below minus this turns back ...
+_REVERSAL_COS = 0.5
+#: ... and this many turns in a row are a cycle, whose steps are then judged by the merit.
+_CYCLE_FLIPS = 3
+#: Relative merit decrease per step below which a slowly moving segment counts as settled ...
+_MERIT_RTOL = 1e-9
+#: ... if its full QP step is also below this many stopping tolerances (10 um).
+_STALL_STEP_TOLS = 50.0
+
+
+def _merit(chain: Chain, rows: np.ndarray, Xr: np.ndarray, phir: np.ndarray, A: np.ndarray, B: np.ndarray,
+           K: int, tol: float) -> np.ndarray:
+    """(K,) exact-penalty merit of the segments whose nodes ``rows`` (whole segments, in chain order) are
+    at ``Xr`` (R, 3) with distances ``phir`` (R, n_bodies): sum of squared chords plus ``_MERIT_WEIGHT``
+    x the summed penetration depths beyond ``tol``; 0 for the other segments."""
+    seg = chain.seg[rows]
+    nxt = np.empty_like(Xr)
+    nxt[:-1] = Xr[1:]
+    last = chain.last[rows]
+    nxt[last] = B[seg[last]]
+    e = ((nxt - Xr) ** 2).sum(1)
+    first = chain.first[rows]
+    e[first] += ((Xr[first] - A[seg[first]]) ** 2).sum(1)
+    # Depths below the stopping tolerance are not counted: the projection step leaves them (a step
+    # along a curved surface goes that deep at second order), and counting them rejects good steps.
+    e += _MERIT_WEIGHT * np.maximum(0.0, -phir - tol).sum(1)
+    return np.bincount(seg, weights=e, minlength=K)
 
 
 def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):

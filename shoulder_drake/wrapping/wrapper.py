@@ -49,8 +49,11 @@ from .solver import BodyEval, Chain, Solved, solve_strings
 from .types import BODY_NAMES, MusclePath, WrapOptions
 
 #: Bumped whenever the rest-route construction changes, so old cache entries are ignored (2: the
-#: compiled solver kernels, whose rounding differs from the numpy solver's in the last digits).
-REST_VERSION = 2
+#: compiled solver kernels, whose rounding differs from the numpy solver's in the last digits; 3: cycles broken
+#: by merit-judged steps, the sheath funnels that end and the biceps pulley).
+REST_VERSION = 3
+#: Radius of the ball cut from the humerus body around an insertion buried in the head cap, m.
+INSERTION_CLEARANCE_M = 3e-3
 
 
 class Wrapper:
@@ -84,6 +87,12 @@ class Wrapper:
         Initial string directions at the insertions, in H.
     origin_holes : (K, 3) float, m
         Scapular origins (NaN rows for others): centres of the clearance balls.
+    insertion_holes : (K, 3) float, m
+        Insertions (in H) that lie inside the humerus's articular solid, the head cap (NaN rows for
+        others): a ball of ``INSERTION_CLEARANCE_M`` around each is cut from the humerus body for its
+        segment.  The cuff inserts on the tuberosities next to the articular margin, where the fitted
+        sphere's taper can stand up to 2.2 mm proud of the bone (SSP1-2, SSC1-2 on the default
+        humerus); a string cannot start inside an obstacle.
     counts : (K,) int
         Interior nodes of each segment.
     """
@@ -102,6 +111,10 @@ class Wrapper:
         self.B_J = np.array([m.p_J_origin for m in anatomy.muscles])
         self.d_H = np.array([m.initial_direction for m in anatomy.muscles])
         self.sheaths = tuple(anatomy.sheaths) if self.options.sheaths else ()
+        self.insertion_holes = np.full_like(self.A_H, np.nan)
+        for solid in h_solids:
+            buried = solid.signed_distance(self.A_H) < 0
+            self.insertion_holes[buried] = self.A_H[buried]
         self.origin_holes = np.array([m.p_J_origin if m.origin_body == "scapula" else np.full(3, np.nan)
                                       for m in anatomy.muscles])
         init = [self._initial_curve(k, n_eval=200) for k in range(len(self.ids))]
@@ -181,6 +194,9 @@ class Wrapper:
         B = self.B_J[idx]
         holes = [(1, self.origin_holes[idx], self.options.origin_clearance_m)] \
             if self.options.origin_clearance_m > 0 else []
+        ins = self.insertion_holes[idx]
+        if not np.isnan(ins[:, 0]).all():
+            holes.append((0, ins @ R_JH.T, INSERTION_CLEARANCE_M))  # NaN rows stay NaN
         res = solve_strings(chain, X0, A, B, self.bodies(R_JH), self.options.solver, holes, self.tunnels(idx, R_JH))
         return Solved(chain, A, B, res)
 
@@ -209,17 +225,14 @@ class Wrapper:
             members = np.array([self.ids[k] in sh.segments for k in idx])
             rows = np.flatnonzero(members[chain.seg])
             if len(rows):
-                P = X[rows] @ R_JH
-                t = (sh.p_bottom - sh.p_top) / sh.length_m
-                s_ = (P - sh.p_top) @ t
-                held[rows] = (s_ >= 0) & (s_ <= sh.length_m)
+                held[rows] = sh.holds(X[rows] @ R_JH)
         return held
 
     def rest_key(self) -> str:
         """Content key of the rest routes: fields, options, attachments, directions and node counts."""
         return _cache.content_key("rest_routes", REST_VERSION, self.fields[0].key, self.fields[1].key,
                                   dataclasses.astuple(self.options), self.ids, self.A_H, self.B_J, self.d_H,
-                                  self.origin_holes, self.counts)
+                                  self.origin_holes, self.insertion_holes, self.counts)
 
     def _rest_check(self, z: dict[str, np.ndarray]) -> None:
         """``check`` of a cached rest-route entry: every segment, (counts[k], 3), finite."""

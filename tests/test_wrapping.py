@@ -240,6 +240,28 @@ def test_smoothness_full_ranges(anatomy):
         assert len(bad) <= 0.02 * 27 * len(poses), bad
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-0.03, 0.03), st.floats(-0.3, 0.3), st.sampled_from([-1, 1]), st.floats(1.2e-5, 4e-5))
+def test_route_transition_finds_small_hops_and_spares_smooth_lengths(ma0, rate, side, hop):
+    """A smooth length L(theta) = L0 - ma0 theta - rate theta^2 / 2 (moment arm ma0 + rate theta) is no
+    transition; a hop of 12-40 um on one side is one, though the length test (50 um) alone misses it --
+    and it would pass for 1.7-5.7 mm of moment-arm error at h = 0.2 deg."""
+    from shoulder_drake.wrapping.validation import route_transition
+
+    h = np.radians(0.2)
+    L0 = np.array([0.1])
+
+    def L(t):
+        return L0 - ma0 * t - 0.5 * rate * t * t
+
+    ma = (np.array([ma0 + rate * h]), np.array([ma0 - rate * h]))
+    smooth = (L(h), L(-h))
+    assert not route_transition(ma, smooth, L0, h, 2e-3, 5e-5, 1e-5)[0]
+    hopped = (smooth[0] + hop, smooth[1]) if side > 0 else (smooth[0], smooth[1] - hop)
+    assert route_transition(ma, hopped, L0, h, 2e-3, 5e-5, 1e-5)[0]
+    assert not route_transition(ma, hopped, L0, h, 2e-3, 5e-5, 1.0)[0]  # what the check missed before
+
+
 def test_identity_check_flags_a_route_jump(anatomy):
     """Swept from -60 deg in 5 deg steps, SSC1 hops between two routes of different length
     within +-0.2 deg of -45 deg axial rotation (24 mm apparent error): the check flags it."""

@@ -1,11 +1,12 @@
 """Retinacula and sheaths: tunnels that hold a tendon where anatomy holds it.
 
-A :class:`Sheath` is a straight tunnel fixed to a bone (a centre line from
-``p_top`` to ``p_bottom`` and a radius): every node of the named segments
-whose projection falls on the tunnel must stay inside it; beyond its ends
-the tunnel opens as a funnel, so the string enters and leaves smoothly.
-It is general: any segment whose anatomy has a retinaculum or a synovial
-sheath can be given one.
+A :class:`Sheath` is a tunnel fixed to a bone: a centre polyline (straight
+for a groove, bent where a pulley turns the tendon) and a radius.  Every node
+of the named segments whose nearest piece of the tunnel it lies along must
+stay inside it; beyond its ends the tunnel opens as a funnel that lets go
+within ``funnel_length_m``, so the string enters and leaves smoothly and is
+not held far from the sheath.  It is general: any segment whose anatomy has
+a retinaculum or a synovial sheath can be given one.
 
 The default anatomy has one: the **bicipital groove** with the transverse
 humeral ligament over it, which holds the long head of the biceps (BICL)
@@ -15,6 +16,13 @@ below the head centre, the cross-section's radius is smallest, within the
 anterior sector, at the groove floor between the two tubercles; the floor
 points are fitted by a line, and the tunnel's centre line runs
 ``GROOVE_TENDON_RADIUS_M`` above the floor (the tendon lies in the groove).
+Above the groove's top the **biceps pulley** (the coracohumeral and superior
+glenohumeral ligaments, which turn the tendon into the joint) carries the
+tunnel over the head, at the head's radius plus the tendon's, along the
+great circle that continues the groove, for ``PULLEY_ARC_RAD``.  Without it
+the tendon leaving the groove's top, nearly antipodal on the head to its
+supraglenoid origin, can take the medial way round the head instead of
+the way over it.
 """
 
 from __future__ import annotations

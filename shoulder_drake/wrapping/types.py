@@ -64,13 +64,17 @@ class WrapOptions:
         cap on the humerus, the glenoid cartilage and labrum (filled behind
         to the bone) on the scapula.  A what-if that changes it (labrum
         removed, version) changes both stages.  None (default, for now):
-        the bare bone meshes.  Experimental (issue 12): with it, paths that
-        cross the joint line between head and labrum (the cuff, BICL) do
-        not yet converge at every pose.
+        the bare bone meshes.  Opt-in (issue 12): without ``sheaths`` BICL
+        finds the crevice between the head and the anterior labrum and
+        does not converge at 0-45 deg; with both, and the warped scapula,
+        the moment-arm identity still fails at the edge of the range (SSP2
+        at 110-120 deg elevation).
     sheaths : bool
         Hold segments in the anatomy's sheaths (``Anatomy.sheaths``: the
-        bicipital groove for the biceps long head).  Default off for now
-        (issue 12): BICL does not yet converge inside the groove.
+        bicipital groove and the biceps pulley over the head for the long
+        head of the biceps).  Default off for now (issue 12), with
+        ``articular``: BICL then abducts at 0-60 deg and converges there,
+        but needs ~100 solver iterations per pose.
     solver : SolverSettings
     """
 

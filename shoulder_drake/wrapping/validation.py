@@ -38,9 +38,13 @@ class IdentityCheck:
     transition : (P, K) bool
         The path changes route between -h and +h (its moment arm jumps by
         more than ``jump_m``, or the length change differs from what the
-        moment arms at -h and +h predict by more than ``length_tol_m``): the
-        length has no derivative there, so the identity is not tested at
-        that pose (it is reported instead).
+        moment arms at -h and +h predict by more than ``length_tol_m``, or
+        the two halves' length changes differ by more than ``hop_tol_m``):
+        the length has no derivative there, so the identity is not tested at
+        that pose (it is reported instead).  The last test finds the small
+        hops the others miss: a 28 um jump within +-0.2 deg is 4 mm of
+        apparent moment-arm error, while a smooth length's second difference
+        there is below 1 um.
     """
 
     poses: tuple[Pose, ...]
@@ -70,7 +74,7 @@ class IdentityCheck:
 def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "elevation",
                         step_rad: float = np.radians(0.2), muscles: Iterable[str] | str | None = None,
                         options: WrapOptions | None = None, jump_m: float = 2e-3,
-                        length_tol_m: float = 5e-5) -> IdentityCheck:
+                        length_tol_m: float = 5e-5, hop_tol_m: float = 1e-5) -> IdentityCheck:
     """Compare m . e_axis with -(L(+h) - L(-h)) / 2h, rotating the humerus about e_axis.
 
     For each pose the humerus is turned by +-h about the pose's motion axis
@@ -88,7 +92,7 @@ def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "el
         Half-width h of the central difference.
     muscles : iterable of str or comma-separated str, optional
     options : WrapOptions, optional
-    jump_m, length_tol_m : float, m
+    jump_m, length_tol_m, hop_tol_m : float, m
         Thresholds of the route-transition test (see :class:`IdentityCheck`).
 
     Returns
@@ -126,13 +130,30 @@ def moment_arm_identity(anatomy: Anatomy, poses: Sequence[Pose], axis: str = "el
             L.append(np.array(lens))
         exc.append(-(L[0] - L[1]) / (2 * step_rad))
         geo.append(np.array([p.moment_arms_m[j] for p in paths]))
-        # A route change between -h and +h shows as a moment-arm jump, or as a
-        # length change that the moment arms on either side do not explain.
-        predicted = -0.5 * (side_ma[0] + side_ma[1]) * 2 * step_rad
-        jumps.append((np.abs(side_ma[0] - side_ma[1]) > jump_m)
-                     | (np.abs((L[0] - L[1]) - predicted) > length_tol_m))
+        jumps.append(route_transition(side_ma, L, np.array([p.length_m for p in paths]), step_rad,
+                                      jump_m, length_tol_m, hop_tol_m))
     return IdentityCheck(poses=tuple(poses), ids=tuple(w.ids[k] for k in idx), axis=axis,
                          geometric_m=np.array(geo), excursion_m=np.array(exc), transition=np.array(jumps))
 
 
-__all__ = ["IdentityCheck", "moment_arm_identity"]
+def route_transition(side_ma: Sequence[np.ndarray], side_L: Sequence[np.ndarray], L0: np.ndarray, step_rad: float,
+                     jump_m: float, length_tol_m: float, hop_tol_m: float) -> np.ndarray:
+    """(K,) bool: the route changes between -h and +h (the tests of :class:`IdentityCheck`).
+
+    Parameters
+    ----------
+    side_ma : (moment arms at +h, at -h), each (K,) m, about the check's axis
+    side_L : (lengths at +h, at -h), each (K,) m
+    L0 : (K,) m, lengths at the pose
+    step_rad : float, rad, h
+    jump_m, length_tol_m, hop_tol_m : float, m
+    """
+    (ma_p, ma_m), (L_p, L_m) = side_ma, side_L
+    # A moment-arm jump; a length change the moment arms on either side do not explain; or halves
+    # whose length changes differ by more than a smooth length's curvature allows (a small hop).
+    predicted = -0.5 * (ma_p + ma_m) * 2 * step_rad
+    return ((np.abs(ma_p - ma_m) > jump_m) | (np.abs((L_p - L_m) - predicted) > length_tol_m)
+            | (np.abs((L_p - L0) - (L0 - L_m)) > hop_tol_m))
+
+
+__all__ = ["IdentityCheck", "moment_arm_identity", "route_transition"]

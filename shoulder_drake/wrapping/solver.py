@@ -281,7 +281,7 @@ def solve_strings(
         rhs0 = -2.0 * (2.0 * Xr - prev_all - next_all)
         ph, gr = phi[rows], grad[rows]
         cand = ph < settings.active_margin_m
-        act = active[rows].copy()
+        act = active[rows]  # a copy (fancy indexing): restored below if the step is undone
         delta, bad_node = _inner(first, rhs0, ph, gr, cand, act, mu, tol, _MAX_INNER)
         bad = -1 if bad_node < 0 else int(seg[bad_node])
         if bad >= 0:
@@ -297,7 +297,7 @@ def solve_strings(
         np.maximum.at(seg_max, seg, step)
         scale = np.minimum(1.0, trust / np.maximum(seg_max, 1e-300))
         delta *= scale[seg][:, None]
-        X_old, phi_old = Xr.copy(), ph.copy()
+        X_old, phi_old = Xr, ph.copy()  # Xr is already a copy (fancy indexing)
         X[rows] += delta
         evaluate(rows, np.linalg.norm(delta, axis=1))
         # Project nodes that went inside back onto the surface (one Newton step per body).
@@ -338,10 +338,12 @@ def solve_strings(
             r_ = rows[undo]
             X[r_] = X_old[undo]
             evaluate(r_)  # rare: the fields again rather than a copy of every gradient each iteration
-        act[undo] = active[rows][undo]
+            act[undo] = active[rows][undo]
+            keep = ~undo
+            last_step[rows[keep]] = delta[keep]
+        else:
+            last_step[rows] = delta
         active[rows] = act
-        keep = ok[seg]
-        last_step[rows[keep]] = delta[keep]
         taken = seg_max * scale
         cut |= moving & ~ok
         grow = moving & ok & cut & (scale < 1.0)  # an accepted step the radius cut short

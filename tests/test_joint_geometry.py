@@ -204,3 +204,16 @@ def test_insertions_buried_in_the_head_cap_get_a_clearance_ball(anatomy):
         P = np.asarray(p.points) @ paths.pose.R_JH
         far = np.linalg.norm(P - w.A_H[w.ids.index(p.id)], axis=1) > INSERTION_CLEARANCE_M
         assert anatomy.head_cap.signed_distance(P[far]).min() > -1e-4, p.id
+
+
+def test_rest_routes_are_keyed_by_the_sheaths(anatomy):
+    """A changed sheath (here its radius) must not reuse the rest routes cached for the old one."""
+    import dataclasses
+
+    from shoulder_drake.wrapping.wrapper import Wrapper
+
+    (groove,) = anatomy.sheaths
+    wider = dataclasses.replace(anatomy, sheaths=(dataclasses.replace(groove, radius_m=3e-3),))
+    opts = sd.WrapOptions(sheaths=True)
+    assert Wrapper(anatomy, opts).rest_key() != Wrapper(wider, opts).rest_key()
+    assert Wrapper(anatomy, opts).rest_key() == Wrapper(anatomy, opts).rest_key()

@@ -308,13 +308,11 @@ def solve_strings(
                 g = grad[m, b]
                 X[m] -= (phi[m, b] / np.maximum((g * g).sum(1), 1e-12))[:, None] * g
             evaluate(rows[inside.any(axis=1)])
-        # Steps that keep turning back on the last one (the sign of a cycle: with non-smooth
-        # constraints, two bodies meeting in a crease or a sheath's mouth, the plain step can flip
-        # between two active sets for ever) are accepted only if they lower the segment's
-        # exact-penalty merit (string energy plus penetration depths); otherwise the step is undone
-        # and the segment's trust radius cut to half of it.  Other steps are taken as they come
-        # (judging every step by the merit slows the common case down: the projection after a step
-        # along a curved surface can raise it a little).
+        # Steps that keep turning back on the last one (a cycle: at non-smooth constraints, a crease
+        # or a sheath's mouth, the plain step can flip between two active sets for ever) are accepted
+        # only if they lower the segment's exact-penalty merit (string energy plus penetration depths);
+        # else the step is undone and the trust radius cut to half of it.  Other steps are taken as
+        # they come (judging every step slows the common case: a projection can raise the merit).
         prev = last_step[rows]
         dot, prev2, now2 = (np.bincount(seg, weights=v, minlength=K)
                             for v in ((delta * prev).sum(1), (prev * prev).sum(1), (delta * delta).sum(1)))

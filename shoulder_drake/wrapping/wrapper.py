@@ -229,10 +229,11 @@ class Wrapper:
         return held
 
     def rest_key(self) -> str:
-        """Content key of the rest routes: fields, options, attachments, directions and node counts."""
+        """Content key of the rest routes: fields, options, attachments, directions, sheaths and node counts."""
         return _cache.content_key("rest_routes", REST_VERSION, self.fields[0].key, self.fields[1].key,
                                   dataclasses.astuple(self.options), self.ids, self.A_H, self.B_J, self.d_H,
-                                  self.origin_holes, self.insertion_holes, self.counts)
+                                  self.origin_holes, self.insertion_holes, self.counts,
+                                  tuple(sh.key() for sh in self.sheaths))
 
     def _rest_check(self, z: dict[str, np.ndarray]) -> None:
         """``check`` of a cached rest-route entry: every segment, (counts[k], 3), finite."""

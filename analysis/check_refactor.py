@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
 REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
-REFERENCE_NOTE = ("issue 12 (session 7): the string solver judges the steps of a cycling segment by a merit (rest routes re-solved, REST_VERSION 3): forces move <= 0.04 N, translations <= 0.0004 mm. "
+REFERENCE_NOTE = ("issue 12 (session 7): the string solver judges the steps of a cycling segment by a merit "
+                  "(rest routes re-solved, REST_VERSION 3): forces move <= 0.04 N, translations <= 0.0004 mm. "
                   "issue 14 (session 6): compiled distance-field and string-solver kernels (forces move <= 1e-4 N) "
                   "and equilibria warm-started from the nearest solved force, converged to 1e-4 of the load "
                   "(translations move <= 0.008 mm, to within 0.0003 mm of the exact equilibrium; they were up to "

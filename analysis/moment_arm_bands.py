@@ -40,7 +40,6 @@ import numpy as np
 import shoulder_drake as sd
 from _plotting import panel_grid, parser, plt
 from shoulder_drake._json import dumps
-from shoulder_drake.anatomy.articular import ArticularParameters
 from shoulder_drake.wrapping.bands import PLANES, ROW_COLUMNS, BandCheck, moment_arm_bands, read_t8
 
 XLABEL = {"scaption": "GH elevation, scapular plane (deg)", "rotation": "axial rotation at the side (deg, + internal)"}
@@ -181,7 +180,7 @@ def main(argv=None) -> int:
         args.out = Path("analysis/figures/moment_arm_bands_joint")
     args.out.mkdir(parents=True, exist_ok=True)
     anatomy = sd.load_anatomy(warp_scapula=args.joint)
-    options = sd.WrapOptions(articular=ArticularParameters(), sheaths=True) if args.joint else None
+    options = sd.WrapOptions(articular=sd.ArticularParameters(), sheaths=True) if args.joint else None
     check = moment_arm_bands(anatomy, options, processes=args.processes, step_rad=math.radians(args.step_deg))
     with open(args.out / "moment_arm_bands.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(ROW_COLUMNS))

@@ -241,7 +241,9 @@ def test_smoothness_full_ranges(anatomy):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.floats(-0.03, 0.03), st.floats(-0.3, 0.3), st.sampled_from([-1, 1]), st.floats(1.2e-5, 4e-5))
+# Moment-arm rates up to 0.05 m/rad (0.9 mm/deg): the smooth second difference rate h^2 is then <= 0.6 um,
+# so hops from 12 um stand out of the 10 um test (its resolution is hop_tol_m + |rate| h^2).
+@given(st.floats(-0.03, 0.03), st.floats(-0.05, 0.05), st.sampled_from([-1, 1]), st.floats(1.2e-5, 4e-5))
 def test_route_transition_finds_small_hops_and_spares_smooth_lengths(ma0, rate, side, hop):
     """A smooth length L(theta) = L0 - ma0 theta - rate theta^2 / 2 (moment arm ma0 + rate theta) is no
     transition; a hop of 12-40 um on one side is one, though the length test (50 um) alone misses it --

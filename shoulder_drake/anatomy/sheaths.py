@@ -84,14 +84,6 @@ class Sheath:
         object.__setattr__(self, "centre_line", readonly(c))
 
     @property
-    def p_top(self) -> np.ndarray:
-        return self.centre_line[0]
-
-    @property
-    def p_bottom(self) -> np.ndarray:
-        return self.centre_line[-1]
-
-    @property
     def length_m(self) -> float:
         return float(np.linalg.norm(np.diff(self.centre_line, axis=0), axis=1).sum())
 

@@ -297,7 +297,7 @@ def solve_strings(
         np.maximum.at(seg_max, seg, step)
         scale = np.minimum(1.0, trust / np.maximum(seg_max, 1e-300))
         delta *= scale[seg][:, None]
-        X_old, phi_old = Xr, ph.copy()  # Xr is already a copy (fancy indexing)
+        X_old, phi_old = Xr, ph  # copies already (fancy indexing); the inner QP does not write ph
         X[rows] += delta
         evaluate(rows, np.linalg.norm(delta, axis=1))
         # Project nodes that went inside back onto the surface (one Newton step per body).

@@ -44,7 +44,8 @@ class IdentityCheck:
         that pose (it is reported instead).  The last test finds the small
         hops the others miss: a 28 um jump within +-0.2 deg is 4 mm of
         apparent moment-arm error, while a smooth length's second difference
-        there is below 1 um.
+        there, rate x h^2, is below 1 um for moment arms changing by less
+        than 1.4 mm/deg.
     """
 
     poses: tuple[Pose, ...]

@@ -499,23 +499,27 @@ def _fake_inner(monkeypatch, bad_for):
     monkeypatch.setattr(solver_mod, "_inner", fake)
 
 
+def over_the_top(a, b, k):
+    """Initial nodes: the chord from a to b lifted 30 mm above the ball."""
+    t = np.linspace(0.0, 1.0, k + 2)[1:-1, None]
+    return (1 - t) * a + t * b + np.r_[0.0, 0.0, 0.03]
+
+
 def test_non_positive_definite_system_fails_the_solve(sphere_field, monkeypatch):
+    """The reference solver (the compiled loop takes the same branch on the kernel's bad-node index)."""
     A, B = np.array([0.03, 0.0, 0.005]), np.array([-0.03, 0.002, 0.0])
-    pts, L, ok = string_path([sphere_field], A, B, n_nodes=24)
-    assert ok
+    X0 = over_the_top(A, B, 24)
+    ok = solve_strings(Chain.from_counts([24]), X0, A[None], B[None], [sphere_field.evaluate])
+    assert ok.converged[0]
     _fake_inner(monkeypatch, lambda n: 0)
-    pts, L, ok = string_path([sphere_field], A, B, n_nodes=24)
-    assert not ok and np.all(np.isfinite(pts))
+    res = solve_strings(Chain.from_counts([24]), X0, A[None], B[None], [sphere_field.evaluate])
+    assert res.failed[0] and not res.converged[0] and np.all(np.isfinite(res.nodes))
 
 
 def test_failed_segment_leaves_the_others_intact(sphere_field, monkeypatch):
     A = np.array([[0.03, 0.0, 0.005], [0.0, 0.03, 0.004]])
     B = np.array([[-0.03, 0.002, 0.0], [0.0, -0.03, -0.003]])
     n = (20, 24)
-
-    def over_the_top(a, b, k):  # initial nodes: the chord lifted above the ball
-        t = np.linspace(0.0, 1.0, k + 2)[1:-1, None]
-        return (1 - t) * a + t * b + np.r_[0.0, 0.0, 0.03]
 
     X0 = np.vstack([over_the_top(A[j], B[j], n[j]) for j in range(2)])
     alone = solve_strings(Chain.from_counts([20]), X0[:20], A[:1], B[:1], [sphere_field.evaluate])

@@ -33,7 +33,8 @@ from .bands import (
     BandCheck, BandRecord, BicepsCheck, ModelCurve, T8Row, fmax_weighted_mean, moment_arm_bands, read_t8,
 )
 from .distance import DistanceField, build_field
-from .solver import SolverSettings, Solved, string_path
+from .compiled import string_path
+from .solver import SolverSettings, Solved
 from .sweep import wrap, wrap_many
 from .types import MusclePath, MusclePaths, WrapOptions
 from .validation import IdentityCheck, moment_arm_identity

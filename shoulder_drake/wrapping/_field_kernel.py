@@ -22,18 +22,20 @@ from numba import njit  # noqa: E402
 
 
 @njit(cache=True)
-def _weights(t, w, dw):  # pragma: no cover - compiled
-    """Cubic B-spline weights w (4,) and derivatives dw (4,) at the fraction t in [0, 1)."""
+def _weights(t, w, r):  # pragma: no cover - compiled
+    """Cubic B-spline weights into w[r] (4,) and their derivatives into w[r + 1] at the fraction t in [0, 1).
+
+    Rows of one work array, indexed in place: a view per call would cost two atomic reference counts."""
     t2 = t * t
     t3 = t2 * t
-    w[0] = (1.0 - 3.0 * t + 3.0 * t2 - t3) / 6.0
-    w[1] = (4.0 - 6.0 * t2 + 3.0 * t3) / 6.0
-    w[2] = (1.0 + 3.0 * t + 3.0 * t2 - 3.0 * t3) / 6.0
-    w[3] = t3 / 6.0
-    dw[0] = (-3.0 + 6.0 * t - 3.0 * t2) / 6.0
-    dw[1] = (-12.0 * t + 9.0 * t2) / 6.0
-    dw[2] = (3.0 + 6.0 * t - 9.0 * t2) / 6.0
-    dw[3] = 3.0 * t2 / 6.0
+    w[r, 0] = (1.0 - 3.0 * t + 3.0 * t2 - t3) / 6.0
+    w[r, 1] = (4.0 - 6.0 * t2 + 3.0 * t3) / 6.0
+    w[r, 2] = (1.0 + 3.0 * t + 3.0 * t2 - 3.0 * t3) / 6.0
+    w[r, 3] = t3 / 6.0
+    w[r + 1, 0] = (-3.0 + 6.0 * t - 3.0 * t2) / 6.0
+    w[r + 1, 1] = (-12.0 * t + 9.0 * t2) / 6.0
+    w[r + 1, 2] = (3.0 + 6.0 * t - 9.0 * t2) / 6.0
+    w[r + 1, 3] = 3.0 * t2 / 6.0
 
 
 @njit(cache=True)
@@ -45,68 +47,68 @@ def evaluate_field(coeffs, origin, spacing, outside_phi, points):  # pragma: no 
     :meth:`.distance.DistanceField.evaluate`); a point with a NaN coordinate
     gets NaN, one with an infinite coordinate +inf, both a zero gradient.
     """
-    nx, ny, nz = coeffs.shape
     m = points.shape[0]
     phi = np.empty(m)
     grad = np.zeros((m, 3))
-    wx = np.empty(4)
-    dx = np.empty(4)
-    wy = np.empty(4)
-    dy = np.empty(4)
-    wz = np.empty(4)
-    dz = np.empty(4)
-    n = (nx, ny, nz)
+    w = np.empty((6, 4))
     for p in range(m):
-        x0, x1, x2 = points[p, 0], points[p, 1], points[p, 2]
-        if not (np.isfinite(x0) and np.isfinite(x1) and np.isfinite(x2)):
-            # As the numpy reference: NaN for NaN, infinitely far for an infinite coordinate.
-            phi[p] = np.nan if (np.isnan(x0) or np.isnan(x1) or np.isnan(x2)) else np.inf
-            continue
-        d2 = 0.0
-        for a in range(3):
-            lo = origin[a]
-            hi = origin[a] + (n[a] - 1) * spacing
-            x = points[p, a]
-            e = lo - x if lo - x > x - hi else x - hi
-            if e > 0.0:
-                d2 += e * e
-        phi[p] = outside_phi + np.sqrt(d2)
-        ux = (points[p, 0] - origin[0]) / spacing
-        uy = (points[p, 1] - origin[1]) / spacing
-        uz = (points[p, 2] - origin[2]) / spacing
-        bx = int(np.floor(ux))
-        by = int(np.floor(uy))
-        bz = int(np.floor(uz))
-        if bx < 1 or by < 1 or bz < 1 or bx > nx - 3 or by > ny - 3 or bz > nz - 3:
-            continue
-        _weights(ux - bx, wx, dx)
-        _weights(uy - by, wy, dy)
-        _weights(uz - bz, wz, dz)
-        # Contract z, then y, then x (value and derivative pairs), as the numpy reference does.
-        v = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        for i in range(4):
-            a00 = 0.0  # sum_j wy_j * (C . wz)
-            a01 = 0.0  # sum_j dy_j * (C . wz)
-            a10 = 0.0  # sum_j wy_j * (C . dz)
-            for j in range(4):
-                cw = 0.0
-                cd = 0.0
-                for k in range(4):
-                    c = coeffs[bx - 1 + i, by - 1 + j, bz - 1 + k]
-                    cw += c * wz[k]
-                    cd += c * dz[k]
-                a00 += cw * wy[j]
-                a01 += cw * dy[j]
-                a10 += cd * wy[j]
-            v += a00 * wx[i]
-            gx += a00 * dx[i]
-            gy += a01 * wx[i]
-            gz += a10 * wx[i]
-        phi[p] = v
-        grad[p, 0] = gx / spacing
-        grad[p, 1] = gy / spacing
-        grad[p, 2] = gz / spacing
+        phi[p] = field_point(coeffs, origin, spacing, outside_phi, points[p, 0], points[p, 1], points[p, 2],
+                             grad, p, w)
     return phi, grad
+
+
+@njit(cache=True)
+def field_point(coeffs, origin, spacing, outside_phi, x0, x1, x2, g, gi, w):  # pragma: no cover - compiled
+    """phi at the point (x0, x1, x2) and its gradient written into row ``gi`` of ``g`` (left as is where it
+    is zero: the caller passes zeros); ``w`` (6, 4) is work space.  See :func:`evaluate_field`."""
+    nx, ny, nz = coeffs.shape
+    if not (np.isfinite(x0) and np.isfinite(x1) and np.isfinite(x2)):
+        # As the numpy reference: NaN for NaN, infinitely far for an infinite coordinate.
+        return np.nan if (np.isnan(x0) or np.isnan(x1) or np.isnan(x2)) else np.inf
+    x = (x0, x1, x2)
+    n = (nx, ny, nz)
+    d2 = 0.0
+    for a in range(3):
+        lo = origin[a]
+        hi = origin[a] + (n[a] - 1) * spacing
+        e = lo - x[a] if lo - x[a] > x[a] - hi else x[a] - hi
+        if e > 0.0:
+            d2 += e * e
+    ux = (x0 - origin[0]) / spacing
+    uy = (x1 - origin[1]) / spacing
+    uz = (x2 - origin[2]) / spacing
+    bx = int(np.floor(ux))
+    by = int(np.floor(uy))
+    bz = int(np.floor(uz))
+    if bx < 1 or by < 1 or bz < 1 or bx > nx - 3 or by > ny - 3 or bz > nz - 3:
+        return outside_phi + np.sqrt(d2)
+    _weights(ux - bx, w, 0)  # rows: wx, dx, wy, dy, wz, dz
+    _weights(uy - by, w, 2)
+    _weights(uz - bz, w, 4)
+    # Contract z, then y, then x (value and derivative pairs), as the numpy reference does.
+    v = 0.0
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    for i in range(4):
+        a00 = 0.0  # sum_j wy_j * (C . wz)
+        a01 = 0.0  # sum_j dy_j * (C . wz)
+        a10 = 0.0  # sum_j wy_j * (C . dz)
+        for j in range(4):
+            cw = 0.0
+            cd = 0.0
+            for k in range(4):
+                c = coeffs[bx - 1 + i, by - 1 + j, bz - 1 + k]
+                cw += c * w[4, k]
+                cd += c * w[5, k]
+            a00 += cw * w[2, j]
+            a01 += cw * w[3, j]
+            a10 += cd * w[2, j]
+        v += a00 * w[0, i]
+        gx += a00 * w[1, i]
+        gy += a01 * w[0, i]
+        gz += a10 * w[0, i]
+    g[gi, 0] = gx / spacing
+    g[gi, 1] = gy / spacing
+    g[gi, 2] = gz / spacing
+    return v

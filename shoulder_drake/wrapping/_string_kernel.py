@@ -25,82 +25,83 @@ from numba import njit  # noqa: E402
 
 
 @njit(cache=True)
-def _chol3(S, L):  # pragma: no cover - compiled
-    """Lower Cholesky factor L of the 3 x 3 matrix S; False if S is not positive definite."""
-    a = S[0, 0]
-    if not a > 0.0:
-        return False
-    L[0, 0] = np.sqrt(a)
-    L[1, 0] = S[1, 0] / L[0, 0]
-    L[2, 0] = S[2, 0] / L[0, 0]
-    b = S[1, 1] - L[1, 0] * L[1, 0]
-    if not b > 0.0:
-        return False
-    L[1, 1] = np.sqrt(b)
-    L[2, 1] = (S[2, 1] - L[2, 0] * L[1, 0]) / L[1, 1]
-    c = S[2, 2] - L[2, 0] * L[2, 0] - L[2, 1] * L[2, 1]
-    if not c > 0.0:
-        return False
-    L[2, 2] = np.sqrt(c)
-    L[0, 1] = 0.0
-    L[0, 2] = 0.0
-    L[1, 2] = 0.0
-    return True
-
-
-@njit(cache=True)
-def _solve3(L, y, out):  # pragma: no cover - compiled
-    """out = (L L^T)^-1 y for a lower-triangular 3 x 3 L."""
-    z0 = y[0] / L[0, 0]
-    z1 = (y[1] - L[1, 0] * z0) / L[1, 1]
-    z2 = (y[2] - L[2, 0] * z0 - L[2, 1] * z1) / L[2, 2]
-    out[2] = z2 / L[2, 2]
-    out[1] = (z1 - L[2, 1] * out[2]) / L[1, 1]
-    out[0] = (z0 - L[1, 0] * out[1] - L[2, 0] * out[2]) / L[0, 0]
-
-
-@njit(cache=True)
 def chain_solve(first, D, rhs, x):  # pragma: no cover - compiled
     """Solve (blockdiag(D) - 2 I links) x = rhs along the chain; the first node whose Schur block is not
     positive definite, or -1.  D (M, 3, 3) and rhs (M, 3) are not changed."""
     M = D.shape[0]
-    return _chain_solve(first, D, rhs, x, np.empty((M, 3, 3)), np.empty((M, 3)))
+    return _chain_solve(first, D, rhs, x, np.empty((M, 6)), np.empty((M, 3)))
 
 
 @njit(cache=True)
-def _chain_solve(first, D, rhs, x, Lf, y):  # pragma: no cover - compiled
-    """:func:`chain_solve` with work arrays Lf (M, 3, 3) and y (M, 3)."""
+def _chain_solve(first, D, rhs, x, Si, y):  # pragma: no cover - compiled
+    """:func:`chain_solve` with work arrays Si (M, 6) (the inverse Schur blocks, upper triangle:
+    00, 11, 22, 01, 02, 12) and y (M, 3).
+
+    Forward: S_j = D_j - 4 S_{j-1}^-1, y_j = b_j + 2 S_{j-1}^-1 y_{j-1}; S_j is factored (Cholesky: the
+    positive-definiteness test) and its inverse kept from the factor (L^-T L^-1), so each node costs a
+    few dozen scalar operations and no 3 x 3 solves.  Back: x_j = S_j^-1 (y_j + 2 x_{j+1})."""
     M = D.shape[0]
-    S = np.empty((3, 3))
-    t = np.empty(3)
-    e = np.empty(3)
     for j in range(M):
-        for a in range(3):
-            y[j, a] = rhs[j, a]
-            for b in range(3):
-                S[a, b] = D[j, a, b]
+        a00 = D[j, 0, 0]
+        a11 = D[j, 1, 1]
+        a22 = D[j, 2, 2]
+        a01 = D[j, 1, 0]
+        a02 = D[j, 2, 0]
+        a12 = D[j, 2, 1]
+        b0 = rhs[j, 0]
+        b1 = rhs[j, 1]
+        b2 = rhs[j, 2]
         if not first[j]:
-            # S_j = D_j - 4 S_{j-1}^-1,  y_j = b_j + 2 S_{j-1}^-1 y_{j-1}
-            for c in range(3):
-                e[0] = 0.0
-                e[1] = 0.0
-                e[2] = 0.0
-                e[c] = 1.0
-                _solve3(Lf[j - 1], e, t)
-                for a in range(3):
-                    S[a, c] -= 4.0 * t[a]
-            _solve3(Lf[j - 1], y[j - 1], t)
-            for a in range(3):
-                y[j, a] += 2.0 * t[a]
-        if not _chol3(S, Lf[j]):
+            p00, p11, p22, p01, p02, p12 = Si[j - 1, 0], Si[j - 1, 1], Si[j - 1, 2], Si[j - 1, 3], Si[j - 1, 4], \
+                Si[j - 1, 5]
+            a00 -= 4.0 * p00
+            a11 -= 4.0 * p11
+            a22 -= 4.0 * p22
+            a01 -= 4.0 * p01
+            a02 -= 4.0 * p02
+            a12 -= 4.0 * p12
+            q0, q1, q2 = y[j - 1, 0], y[j - 1, 1], y[j - 1, 2]
+            b0 += 2.0 * (p00 * q0 + p01 * q1 + p02 * q2)
+            b1 += 2.0 * (p01 * q0 + p11 * q1 + p12 * q2)
+            b2 += 2.0 * (p02 * q0 + p12 * q1 + p22 * q2)
+        if not a00 > 0.0:
             return j
+        l00 = np.sqrt(a00)
+        l10 = a01 / l00
+        l20 = a02 / l00
+        t = a11 - l10 * l10
+        if not t > 0.0:
+            return j
+        l11 = np.sqrt(t)
+        l21 = (a12 - l20 * l10) / l11
+        t = a22 - l20 * l20 - l21 * l21
+        if not t > 0.0:
+            return j
+        l22 = np.sqrt(t)
+        m00 = 1.0 / l00
+        m11 = 1.0 / l11
+        m22 = 1.0 / l22
+        m10 = -l10 * m00 * m11
+        m21 = -l21 * m11 * m22
+        m20 = -(l20 * m00 + l21 * m10) * m22
+        Si[j, 0] = m00 * m00 + m10 * m10 + m20 * m20
+        Si[j, 1] = m11 * m11 + m21 * m21
+        Si[j, 2] = m22 * m22
+        Si[j, 3] = m10 * m11 + m20 * m21
+        Si[j, 4] = m20 * m22
+        Si[j, 5] = m21 * m22
+        y[j, 0] = b0
+        y[j, 1] = b1
+        y[j, 2] = b2
     for j in range(M - 1, -1, -1):
+        v0, v1, v2 = y[j, 0], y[j, 1], y[j, 2]
         if j + 1 < M and not first[j + 1]:
-            for a in range(3):
-                t[a] = y[j, a] + 2.0 * x[j + 1, a]
-            _solve3(Lf[j], t, x[j])
-        else:
-            _solve3(Lf[j], y[j], x[j])
+            v0 += 2.0 * x[j + 1, 0]
+            v1 += 2.0 * x[j + 1, 1]
+            v2 += 2.0 * x[j + 1, 2]
+        x[j, 0] = Si[j, 0] * v0 + Si[j, 3] * v1 + Si[j, 4] * v2
+        x[j, 1] = Si[j, 3] * v0 + Si[j, 1] * v1 + Si[j, 5] * v2
+        x[j, 2] = Si[j, 4] * v0 + Si[j, 5] * v1 + Si[j, 2] * v2
     return -1
 
 
@@ -127,31 +128,50 @@ def inner_qp(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):  # pragma: no 
     D = np.empty((R, 3, 3))
     rhs = np.empty((R, 3))
     delta = np.zeros((R, 3))
-    Lf = np.empty((R, 3, 3))
+    Si = np.empty((R, 6))
     y = np.empty((R, 3))
+    # The system is block diagonal by string: after the first pass only the strings whose active set
+    # changed are assembled and solved again (the others' step would come out the same, to the bit).
+    bounds = np.empty(R + 1, np.int64)
+    n_str = 0
+    for i in range(R):
+        if first[i]:
+            bounds[n_str] = i
+            n_str += 1
+    bounds[n_str] = R
+    redo = np.ones(n_str, np.bool_)
     for _ in range(max_inner):
-        for i in range(R):
-            for a in range(3):
-                rhs[i, a] = rhs0[i, a]
-                for b in range(3):
-                    D[i, a, b] = 4.0 if a == b else 0.0
-            for c in range(nb):
-                if act[i, c]:
-                    for a in range(3):
-                        rhs[i, a] -= mu * gr[i, c, a] * ph[i, c]
-                        for b in range(3):
-                            D[i, a, b] += mu * gr[i, c, a] * gr[i, c, b]
-        bad = _chain_solve(first, D, rhs, delta, Lf, y)
-        if bad >= 0:
-            return delta, bad
+        for q in range(n_str):
+            if not redo[q]:
+                continue
+            lo, hi = bounds[q], bounds[q + 1]
+            for i in range(lo, hi):
+                for a in range(3):
+                    rhs[i, a] = rhs0[i, a]
+                    for b in range(3):
+                        D[i, a, b] = 4.0 if a == b else 0.0
+                for c in range(nb):
+                    if act[i, c]:
+                        for a in range(3):
+                            rhs[i, a] -= mu * gr[i, c, a] * ph[i, c]
+                            for b in range(3):
+                                D[i, a, b] += mu * gr[i, c, a] * gr[i, c, b]
+            bad = _chain_solve(first[lo:hi], D[lo:hi], rhs[lo:hi], delta[lo:hi], Si[lo:hi], y[lo:hi])
+            if bad >= 0:
+                return delta, lo + bad
         changed = False
-        for i in range(R):
-            for c in range(nb):
-                lin = ph[i, c] + gr[i, c, 0] * delta[i, 0] + gr[i, c, 1] * delta[i, 1] + gr[i, c, 2] * delta[i, 2]
-                new = (act[i, c] and lin < 1e-12) or (cand[i, c] and not act[i, c] and lin < -tol)
-                if new != act[i, c]:
-                    act[i, c] = new
-                    changed = True
+        for q in range(n_str):
+            if not redo[q]:
+                continue
+            redo[q] = False
+            for i in range(bounds[q], bounds[q + 1]):
+                for c in range(nb):
+                    lin = ph[i, c] + gr[i, c, 0] * delta[i, 0] + gr[i, c, 1] * delta[i, 1] + gr[i, c, 2] * delta[i, 2]
+                    new = (act[i, c] and lin < 1e-12) or (cand[i, c] and not act[i, c] and lin < -tol)
+                    if new != act[i, c]:
+                        act[i, c] = new
+                        redo[q] = True
+                        changed = True
         if not changed:
             break
     return delta, -1

@@ -99,6 +99,11 @@ class DistanceField:
         """(3,) far corner of the grid, m."""
         return self.origin + (np.array(self.shape) - 1) * self.spacing
 
+    @property
+    def outside_phi(self) -> float:
+        """Distance lower bound at the edge of the interpolation box, m (see :meth:`evaluate`)."""
+        return _MARGIN_M - 3.0 * self.spacing
+
     def evaluate(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance and gradient at points (m, 3) in the body frame.
 
@@ -117,8 +122,7 @@ class DistanceField:
         from ._field_kernel import evaluate_field
 
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
-        return evaluate_field(self.coeffs, self.origin, float(self.spacing),
-                              _MARGIN_M - 3.0 * self.spacing, p)
+        return evaluate_field(self.coeffs, self.origin, float(self.spacing), self.outside_phi, p)
 
     def evaluate_numpy(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`evaluate` in numpy (the reference the compiled kernel is tested against)."""

@@ -32,22 +32,19 @@ inside a body.
 Entry points: :func:`solve_strings` relaxes a batch of strings given as a
 :class:`Chain` against arbitrary body evaluators (the wrapper calls it
 through :meth:`.Wrapper.solve`, which returns a :class:`Solved`);
-:func:`string_path` is the general one-string form for fixed obstacles
-given as distance fields.
+:func:`.compiled.string_path` is the general one-string form for fixed
+obstacles given as distance fields.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
 from .._repr import summary_repr
 from ..errors import SolverError
-
-if TYPE_CHECKING:  # only for annotations: distance.py does not import this module
-    from .distance import DistanceField
 
 #: A body evaluator: points (m, 3) in J -> (phi (m,), gradient (m, 3) in J).
 BodyEval = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -210,7 +207,7 @@ def solve_strings(
     failed = np.zeros(K, bool)
     phi = np.empty((M, nb))
     grad = np.empty((M, nb, 3))
-    far_margin = settings.active_margin_m + settings.trust_m
+    far_margin = settings.active_margin_m
 
     def evaluate(rows: np.ndarray, moved: np.ndarray | None = None) -> None:
         """Refresh phi at nodes ``rows``; with ``moved`` (their step lengths),
@@ -409,41 +406,4 @@ def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
                     np.ascontiguousarray(gr), np.ascontiguousarray(cand), act, float(mu), float(tol), int(max_inner))
 
 
-def string_path(fields: Sequence["DistanceField"], A: np.ndarray, B: np.ndarray, n_nodes: int = 48,
-                via: np.ndarray | None = None, settings: SolverSettings | None = None
-                ) -> tuple[np.ndarray, float, bool]:
-    """Shortest string from A to B around fixed obstacles given as distance fields.
-
-    The general form of what :func:`.wrap` does for muscles, for any
-    obstacles in one frame (used by the analytic tests).
-
-    Parameters
-    ----------
-    fields : sequence of DistanceField
-        Obstacles, in the frame of A and B.
-    A, B : (3,) float, m
-        End points.
-    n_nodes : int
-        Interior nodes.
-    via : (3,) float, m, optional
-        A point the initial guess passes near (picks the side to go round).
-    settings : SolverSettings, optional
-
-    Returns
-    -------
-    points : (n_nodes + 2, 3) float, m
-    length : float, m
-    converged : bool
-    """
-    A = np.asarray(A, float)
-    B = np.asarray(B, float)
-    t = np.linspace(0.0, 1.0, int(n_nodes) + 2)[1:-1, None]
-    W = 0.5 * (A + B) if via is None else np.asarray(via, float)
-    X0 = (1 - t) ** 2 * A + 2 * t * (1 - t) * (2 * W - 0.5 * (A + B)) + t ** 2 * B
-    chain = Chain.from_counts([int(n_nodes)])
-    res = solve_strings(chain, X0, A[None], B[None], [f.evaluate for f in fields], settings or SolverSettings())
-    pts = np.vstack([A, res.nodes, B])
-    return pts, float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()), bool(res.converged[0])
-
-
-__all__ = ["Chain", "SolverSettings", "SolveResult", "Solved", "solve_strings", "string_path", "BodyEval"]
+__all__ = ["Chain", "SolverSettings", "SolveResult", "Solved", "solve_strings", "BodyEval"]

@@ -55,26 +55,45 @@ def flag_route_events(path: MusclePath, prev: MusclePath, o: WrapOptions, rotvec
     rotvec : (3,) float, rad
         Rotation vector (in J) of the humerus from the previous pose to this one.
     """
-    event = ""
-    if set(path.touches) != set(prev.touches):
-        event = "contact_change"
-    m1, m2 = prev.moment_arm_vector_m, path.moment_arm_vector_m
-    predicted = -0.5 * (m1 + m2) @ rotvec
+    return _flag_pairs([path], [prev], o, rotvec)[0]
+
+
+def _flag_pairs(paths: Sequence[MusclePath], prevs: Sequence[MusclePath], o: WrapOptions,
+                rotvec: np.ndarray) -> list[MusclePath]:
+    """:func:`flag_route_events` for pairs of paths at once (whole-batch arrays instead of 3-vectors)."""
+    L1 = np.array([q.length_m for q in prevs])
+    L2 = np.array([p.length_m for p in paths])
+    m1 = np.array([q.moment_arm_vector_m for q in prevs]).reshape(-1, 3)
+    m2 = np.array([p.moment_arm_vector_m for p in paths]).reshape(-1, 3)
+    predicted = (-0.5 * (m1 + m2)) @ rotvec
     dtheta2 = float(rotvec @ rotvec)
-    if abs(path.length_m - prev.length_m - predicted) > o.route_tol_m or \
-            abs((m2 - m1) @ rotvec) > o.route_ma_rate_m * dtheta2:
-        event = "route_change"
-    if not event:
-        return path
-    return dataclasses.replace(path, route_event=event)
+    route = (np.abs(L2 - L1 - predicted) > o.route_tol_m) | (np.abs((m2 - m1) @ rotvec) > o.route_ma_rate_m * dtheta2)
+    out = list(paths)
+    for j, (p, q) in enumerate(zip(paths, prevs)):
+        event = "route_change" if route[j] else "contact_change" if set(p.contact_bodies) != set(q.contact_bodies) \
+            else ""
+        if event:
+            out[j] = dataclasses.replace(p, route_event=event)
+    return out
 
 
 def _flag_all(paths: list[MusclePath], previous: MusclePaths | None, pose: Pose,
-              o: WrapOptions) -> list[MusclePath]:
+              o: WrapOptions, rotvec: np.ndarray | None = None) -> list[MusclePath]:
+    """Route events of ``paths`` relative to ``previous`` (``rotvec``: the humerus's rotation between them,
+    computed if not given)."""
     if previous is None:
         return paths
-    rotvec = Rotation.from_matrix(pose.R_JH @ previous.pose.R_JH.T).as_rotvec()
-    return [flag_route_events(p, previous[p.id], o, rotvec) if p.id in previous.ids else p for p in paths]
+    if rotvec is None:
+        rotvec = Rotation.from_matrix(pose.R_JH @ previous.pose.R_JH.T).as_rotvec()
+    before = {q.id: q for q in previous.paths}
+    pos = [j for j, p in enumerate(paths) if p.id in before]
+    if not pos:
+        return paths
+    flagged = _flag_pairs([paths[j] for j in pos], [before[paths[j].id] for j in pos], o, rotvec)
+    out = list(paths)
+    for j, p in zip(pos, flagged):
+        out[j] = p
+    return out
 
 
 def wrap(anatomy: Anatomy, pose: Pose, muscles: Iterable[str] | str | None = None,
@@ -108,20 +127,21 @@ def wrap(anatomy: Anatomy, pose: Pose, muscles: Iterable[str] | str | None = Non
 def _sweep(w: Wrapper, idx: list[int], poses: Sequence[Pose], tick=None) -> list[MusclePaths]:
     """One block: continuation from rest to the first pose, then warm starts from the predecessor."""
     out: list[MusclePaths] = []
-    X, R_prev, prev = None, None, None
+    X, R_prev, prev, solved = None, None, None, None
     for pose in poses:
         t0 = time.perf_counter()
         R = pose.R_JH
+        rotvec = None
         if X is None:
             solved, iters = w.continuation(idx, R)
         else:
-            rots = Rotation.from_matrix(np.stack([R_prev, R]))
-            if float((rots[1] * rots[0].inv()).magnitude()) > 2 * w.options.continuation_step_rad:
+            rotvec = Rotation.from_matrix(R @ R_prev.T).as_rotvec()  # the humerus's turn since the last pose, in J
+            if float(np.linalg.norm(rotvec)) > 2 * w.options.continuation_step_rad:
                 solved, iters = w.continuation(idx, R, X, R_prev)
             else:
-                solved = w.solve(idx, R, w.carry(idx, X, R_prev, R))
+                solved = w.solve(idx, R, w.carry(idx, X, R_prev, R, solved.result.phi))
                 iters = solved.result.iterations
-        paths = _flag_all(w.assemble(idx, pose, R, solved, iters), prev, pose, w.options)
+        paths = _flag_all(w.assemble(idx, pose, R, solved, iters), prev, pose, w.options, rotvec)
         mp_ = MusclePaths(pose=pose, anatomy_id=w.anatomy.identifier, paths=tuple(paths),
                           wall_time_s=time.perf_counter() - t0, warnings=w.pose_warnings(idx, R, paths))
         out.append(mp_)

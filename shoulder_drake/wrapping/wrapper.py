@@ -32,26 +32,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Iterable, NamedTuple
+from typing import Iterable
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from .. import _cache
-from .._checks import id_list, readonly
+from .._checks import id_list
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
 from ..errors import InputError
-from .exits import _exit_lines
+from .exits import exit_lines, span_ends
 from .obstacles import articular_solids
 from .distance import DistanceField, build_field
-from .solver import BodyEval, Chain, Solved, solve_strings
+from .compiled import FieldBody, Tunnel, solve_fields
+from .solver import BodyEval, Chain, Solved
 from .types import BODY_NAMES, MusclePath, WrapOptions
 
 #: Bumped whenever the rest-route construction changes, so old cache entries are ignored (2: the
 #: compiled solver kernels, whose rounding differs from the numpy solver's in the last digits; 3: cycles broken
-#: by merit-judged steps, the sheath funnels that end and the biceps pulley).
-REST_VERSION = 3
+#: by merit-judged steps, the sheath funnels that end and the biceps pulley; 4: the solver compiled whole,
+#: rounding in another order).
+REST_VERSION = 4
 #: Radius of the ball cut from the humerus body around an insertion buried in the head cap, m.
 INSERTION_CLEARANCE_M = 3e-3
 
@@ -125,6 +127,7 @@ class Wrapper:
             for c in init
         ])
         self._rest: dict[str, np.ndarray] = {}
+        self._chains: dict[tuple[int, ...], Chain] = {}
 
     # -- geometry helpers ---------------------------------------------------
     def _initial_curve(self, k: int, n_eval: int) -> np.ndarray:
@@ -152,6 +155,14 @@ class Wrapper:
             return phi - skin, g
 
         return (humerus, scapula)
+
+    def _chain(self, idx: list[int]) -> Chain:
+        """The solver chain of the segments ``idx`` (kept per selection: sweeps ask for it at every pose)."""
+        key = tuple(idx)
+        chain = self._chains.get(key)
+        if chain is None:
+            chain = self._chains[key] = Chain.from_counts(self.counts[idx])
+        return chain
 
     def indices(self, muscles: Iterable[str] | str | None) -> list[int]:
         """Positions in ``ids`` of the selected segments (None: all, in table order).
@@ -189,7 +200,16 @@ class Wrapper:
         -------
         Solved
         """
-        chain = Chain.from_counts(self.counts[idx])
+        chain, A, B, bodies, holes, tunnels = self.problem(idx, R_JH)
+        res = solve_fields(chain, X0, A, B, bodies, self.options.solver, holes, tunnels)
+        return Solved(chain, A, B, res)
+
+    def problem(self, idx: list[int], R_JH: np.ndarray) -> tuple[Chain, np.ndarray, np.ndarray, tuple[FieldBody, ...],
+                                                                  list[tuple[int, np.ndarray, float]], list[Tunnel]]:
+        """What :meth:`solve` hands the solver at ``R_JH``: chain, insertions and origins in J (K, 3), the
+        two bodies, the clearance balls (origins on the scapula, buried insertions on the humerus) and
+        the sheaths as tunnels."""
+        chain = self._chain(idx)
         A = self.A_H[idx] @ R_JH.T
         B = self.B_J[idx]
         holes = [(1, self.origin_holes[idx], self.options.origin_clearance_m)] \
@@ -197,23 +217,17 @@ class Wrapper:
         ins = self.insertion_holes[idx]
         if not np.isnan(ins[:, 0]).all():
             holes.append((0, ins @ R_JH.T, INSERTION_CLEARANCE_M))  # NaN rows stay NaN
-        res = solve_strings(chain, X0, A, B, self.bodies(R_JH), self.options.solver, holes, self.tunnels(idx, R_JH))
-        return Solved(chain, A, B, res)
+        skin = self.options.skin_m
+        bodies = (FieldBody(self.fields[0], R_JH, skin), FieldBody(self.fields[1], np.eye(3), skin))
+        return chain, A, B, bodies, holes, self.tunnels(idx, R_JH)
 
-    def tunnels(self, idx: list[int], R_JH: np.ndarray) -> list[tuple[BodyEval, np.ndarray]]:
-        """The sheaths holding any of the segments ``idx`` as solver tunnels (evaluators in J, member masks)."""
+    def tunnels(self, idx: list[int], R_JH: np.ndarray) -> list[Tunnel]:
+        """The sheaths holding any of the segments ``idx`` as solver tunnels (sheath, rotation, member mask)."""
         out = []
         for sh in self.sheaths:
             members = np.array([self.ids[k] in sh.segments for k in idx])
-            if not members.any():
-                continue
-            R = R_JH if sh.body == "humerus" else np.eye(3)
-
-            def tunnel(X: np.ndarray, sh=sh, R=R):
-                phi, g = sh.evaluate(X @ R)
-                return phi, g @ R.T
-
-            out.append((tunnel, members))
+            if members.any():
+                out.append(Tunnel(sh, R_JH if sh.body == "humerus" else np.eye(3), members))
         return out
 
     def _held(self, idx: list[int], R_JH: np.ndarray, X: np.ndarray, chain: Chain) -> np.ndarray:
@@ -273,27 +287,33 @@ class Wrapper:
             for j, k in enumerate(missing):
                 self._rest[self.ids[k]] = res.nodes[chain.start[j]:chain.start[j] + chain.counts[j]].copy()
 
-    def carry(self, idx: list[int], X: np.ndarray, R_from: np.ndarray, R_to: np.ndarray) -> np.ndarray:
+    def carry(self, idx: list[int], X: np.ndarray, R_from: np.ndarray, R_to: np.ndarray,
+              phi: np.ndarray | None = None) -> np.ndarray:
         """Warm start for ``R_to`` from nodes ``X`` (M, 3) solved at ``R_from``.
 
         Nodes up to the last humerus contact move with the humerus; later
-        nodes blend back to staying fixed.
+        nodes blend back to staying fixed.  ``phi`` (M, n_bodies), the
+        solver's distances at ``X`` (:attr:`.SolveResult.phi`), saves
+        evaluating the humerus again where its column is the bone's own
+        (no insertion clearance ball cut from it).
         """
-        chain = Chain.from_counts(self.counts[idx])
-        phi_h, _ = self.bodies(R_from)[0](X)
+        chain = self._chain(idx)
+        if phi is None or not np.isnan(self.insertion_holes[idx, 0]).all():
+            phi_h, _ = self.bodies(R_from)[0](X)
+        else:
+            phi_h = phi[:, 0]
         phi_h = np.where(self._held(idx, R_from, X, chain), -1.0, phi_h)  # sheath nodes ride with the bone
         dR = R_to @ R_from.T
-        Y = X.copy()
-        for j in range(len(idx)):
-            s, n = chain.start[j], chain.counts[j]
-            touch = np.flatnonzero(phi_h[s:s + n] < 1e-3)
-            last = touch.max() + 1 if len(touch) else 0
-            # Nodes before the exit ride with the bone; later nodes blend back to fixed.
-            w = np.ones(n)
-            w[last:] = np.linspace(1.0, 0.0, n - last + 2)[1:-1] if n > last else w[last:]
-            rot = X[s:s + n] @ dR.T
-            Y[s:s + n] = w[:, None] * rot + (1 - w[:, None]) * X[s:s + n]
-        return Y
+        # Per segment, nodes up to the last one within 1 mm of the humerus ride with the bone (w = 1); later
+        # nodes blend back to staying fixed, w falling linearly (as np.linspace(1, 0, n - last + 2)[1:-1]).
+        local = np.arange(chain.n_nodes) - chain.start[chain.seg]
+        last = np.zeros(len(idx), np.int64)
+        near = phi_h < 1e-3
+        np.maximum.at(last, chain.seg[near], local[near] + 1)
+        k = local - last[chain.seg] + 1  # position in that linspace
+        step = -1.0 / (chain.counts - last + 1).astype(float)
+        w = np.where(k <= 0, 1.0, k * step[chain.seg] + 1.0)[:, None]
+        return w * (X @ dR.T) + (1 - w) * X
 
     def continuation(self, idx: list[int], R_target: np.ndarray, X_start: np.ndarray | None = None,
                      R_start: np.ndarray | None = None) -> tuple[Solved, np.ndarray]:
@@ -317,7 +337,7 @@ class Wrapper:
         iters = np.zeros(len(idx), np.int64)
         for t in np.linspace(0.0, 1.0, n_steps + 1)[1:]:
             R = slerp([t]).as_matrix()[0] if t < 1.0 else R_target
-            X = self.carry(idx, X, R_prev, R)
+            X = self.carry(idx, X, R_prev, R, None if result is None else result.result.phi)
             result = self.solve(idx, R, X)
             X = result.result.nodes
             iters += result.result.iterations
@@ -341,44 +361,43 @@ class Wrapper:
         """
         chain, A, B, res = solved
         axes = pose.motion_axes.matrix
-        tol = self.options.contact_tol_m
-        humerus = self.bodies(R_JH)[0]
-        per = []
-        for j, k in enumerate(idx):
-            s, n = chain.start[j], chain.counts[j]
-            nodes = res.nodes[s:s + n]
-            pts = np.vstack([A[j], nodes, B[j]])
-            phi = res.phi[s:s + n]
-            touch = phi < tol
-            hum = np.flatnonzero(touch[:, 0])
-            e = hum.max() + 1 if len(hum) else 0  # index in pts of the last humerus contact
-            # A humerus sheath holds the string too: its last contact there may come after the bone's.
-            sheath = np.flatnonzero(touch[:, 2:].any(axis=1)) + 1 if touch.shape[1] > 2 else np.zeros(0, int)
-            at_sheath = len(sheath) > 0 and sheath.max() > e
-            if at_sheath:
-                e = int(sheath.max())
-            any_touch = np.r_[False, touch.any(axis=1), True]
-            q = e + 1 + int(np.argmax(any_touch[e + 1:]))  # far end of the free span
-            per.append(_Span(pts, phi, touch, e, q, at_sheath))
-        exits = _exit_lines(humerus, [(p.points, p.exit if not p.at_sheath else 0, p.far) for p in per])
-        for j, p in enumerate(per):
-            if p.at_sheath:  # leaves from the sheath wall: the node itself (the bone's tangent search does not apply)
-                u = p.points[p.far] - p.points[p.exit]
-                exits[j] = (p.points[p.exit], u / np.linalg.norm(u))
+        K, counts, start = len(idx), chain.counts, chain.start
+        # All polylines in one array (segment j at rows start[j] + 2 j ...: insertion, nodes, origin), so the
+        # per-segment work below is slices of a few whole-batch array operations.
+        p0 = start + 2 * np.arange(K)
+        P = np.empty((chain.n_nodes + 2 * K, 3))
+        P[p0] = A
+        P[p0 + counts + 1] = B
+        P[np.arange(chain.n_nodes) + 2 * chain.seg + 1] = res.nodes
+        P.flags.writeable = False  # the paths hold views of it
+        touch = res.phi < self.options.contact_tol_m
+        e, q, at_sheath = span_ends(touch, start, counts)
+        fh = self.fields[0]
+        r_all, u_all = exit_lines(P, p0, np.where(at_sheath, 0, e), q, fh.coeffs, fh.origin, float(fh.spacing),
+                                  fh.outside_phi, R_JH, self.options.skin_m)
+        for j in np.flatnonzero(at_sheath):  # leaves from the sheath wall: the node itself (no tangent search)
+            u = P[p0[j] + q[j]] - P[p0[j] + e[j]]
+            r_all[j], u_all[j] = P[p0[j] + e[j]], u / np.linalg.norm(u)
+        m_all = np.cross(r_all, u_all)
+        ma_all = m_all @ axes.T
+        for arr in (r_all, u_all, m_all, ma_all):
+            arr.flags.writeable = False
+        chords = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        clear = res.phi.min(axis=1)
+        node, body = np.nonzero(touch[:, :2])  # row-major: node by node, humerus before scapula
+        cut = np.searchsorted(node, np.r_[start, chain.n_nodes])
+        cpts = P[node + 2 * chain.seg[node] + 1]
+        cpts.flags.writeable = False
         out = []
         for j, k in enumerate(idx):
-            pts, phi, touch, e, q, _ = per[j]
-            r, u = exits[j]
-            m = np.cross(r, u)
-            node, body = np.nonzero(touch[:, :2])  # row-major: node by node, humerus before scapula
-            bodies_i = [BODY_NAMES[b] for b in body]
-            cpts = pts[node + 1].reshape(-1, 3)
+            s, n = int(start[j]), int(counts[j])
+            c0, c1 = cut[j], cut[j + 1]
             out.append(MusclePath(
-                id=self.ids[k], points=readonly(pts), length_m=float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
-                contact_points=readonly(cpts), contact_bodies=tuple(bodies_i), exit_point_m=readonly(r),
-                line_of_action=readonly(u), moment_arm_vector_m=readonly(m), moment_arms_m=readonly(axes @ m),
-                min_clearance_m=float(phi.min()), converged=bool(res.converged[j]),
-                iterations=int(iterations[j]),
+                id=self.ids[k], points=P[p0[j]:p0[j] + n + 2], length_m=float(chords[p0[j]:p0[j] + n + 1].sum()),
+                contact_points=cpts[c0:c1], contact_bodies=tuple(BODY_NAMES[b] for b in body[c0:c1]),
+                exit_point_m=r_all[j], line_of_action=u_all[j], moment_arm_vector_m=m_all[j],
+                moment_arms_m=ma_all[j], min_clearance_m=float(clear[s:s + n].min()),
+                converged=bool(res.converged[j]), iterations=int(iterations[j]),
             ))
         return out
 
@@ -397,17 +416,6 @@ class Wrapper:
                 out.append(f"{self.ids[k]}: origin lies {-d_org_h[j] * 1e3:.1f} mm inside the humerus at this pose")
         out += [f"{p.id}: path did not converge" for p in paths if not p.converged]
         return tuple(out)
-
-
-class _Span(NamedTuple):
-    """One assembled path: polyline, distances and contacts of its nodes, exit and far-end indices."""
-
-    points: np.ndarray
-    phi: np.ndarray
-    touch: np.ndarray
-    exit: int
-    far: int
-    at_sheath: bool
 
 
 _WRAPPERS: dict[tuple, Wrapper] = {}

@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _weights(t, w, r):  # pragma: no cover - compiled
     """Cubic B-spline weights into w[r] (4,) and their derivatives into w[r + 1] at the fraction t in [0, 1).
 
@@ -57,7 +57,9 @@ def evaluate_field(coeffs, origin, spacing, outside_phi, points):  # pragma: no 
     return phi, grad
 
 
-@njit(cache=True)
+# Inlined into its callers (numba IR): a call would take and drop a reference on each array argument,
+# atomically, for every point (8 % of a sweep's time in NRT_incref/decref).
+@njit(cache=True, inline="always")
 def field_point(coeffs, origin, spacing, outside_phi, x0, x1, x2, g, gi, w):  # pragma: no cover - compiled
     """phi at the point (x0, x1, x2) and its gradient written into row ``gi`` of ``g`` (left as is where it
     is zero: the caller passes zeros); ``w`` (6, 4) is work space.  See :func:`evaluate_field`."""

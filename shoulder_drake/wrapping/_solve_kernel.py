@@ -78,13 +78,15 @@ def _tube_point(C, radius, slope, flen, x, g):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _evaluate(X, rows, moved, use_moved, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
+def _evaluate(X, rows, moved, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
               far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members,
               w):  # pragma: no cover - compiled
-    """:func:`.solver.solve_strings`'s ``evaluate``: refresh phi/grad at nodes ``rows``; with ``use_moved``,
-    bodies keep the 1-Lipschitz lower bound phi - moved where it stays beyond ``far_margin``."""
+    """:func:`.solver.solve_strings`'s ``evaluate``: refresh phi/grad at nodes ``rows``; given their step
+    lengths ``moved`` (an empty array: exact everywhere), bodies keep the 1-Lipschitz lower bound phi - moved
+    where it stays beyond ``far_margin``.  (An array, not a flag: a literal flag would compile twice.)"""
     nf = f_R.shape[0]
     nt = t_R.shape[0]
+    use_moved = moved.shape[0] > 0
     xb = np.empty(3)
     gb = np.empty((1, 3))
     # Body by body over the rows (each node's values do not depend on the order), so the arrays of one body
@@ -191,8 +193,8 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
     converged = np.zeros(K, np.bool_)
     failed = np.zeros(K, np.bool_)
     everything = np.arange(M)
-    nomove = np.zeros(M)
-    _evaluate(X, everything, nomove, False, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
+    nomove = np.zeros(0)
+    _evaluate(X, everything, nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
               far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members, w)
     # Initial projection of penetrating nodes (cold starts begin inside bones).
     for _ in range(50):
@@ -216,7 +218,7 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
                     f = phi[i, b] / g2
                     for a in range(3):
                         X[i, a] -= f * grad[i, b, a] * 1.05
-        _evaluate(X, deep_rows[:n_deep], nomove, False, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside,
+        _evaluate(X, deep_rows[:n_deep], nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside,
                   f_R, f_skin, far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope,
                   t_flen, t_members, w)
     active = np.empty((M, nb), np.bool_)
@@ -303,7 +305,7 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
                 delta[j, a] *= s
                 X[i, a] += delta[j, a]
             moved[j] = np.sqrt(delta[j, 0] ** 2 + delta[j, 1] ** 2 + delta[j, 2] ** 2)
-        _evaluate(X, rows, moved, True, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
+        _evaluate(X, rows, moved, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
                   far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members, w)
         # Project nodes that went inside back onto the surface (one Newton step per body).
         n_in = 0
@@ -326,7 +328,7 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
                         f = phi[i, b] / g2
                         for a in range(3):
                             X[i, a] -= f * grad[i, b, a]
-            _evaluate(X, in_rows[:n_in], nomove, False, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside,
+            _evaluate(X, in_rows[:n_in], nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside,
                       f_R, f_skin, far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope,
                       t_flen, t_members, w)
         # Cycle test and merit (see the reference).
@@ -402,7 +404,7 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
                 for b in range(nb):
                     active[i, b] = act[j, b]
         if n_undo > 0:
-            _evaluate(X, undo_rows[:n_undo], nomove, False, seg, phi, grad, coeffs, f_origin, f_spacing,
+            _evaluate(X, undo_rows[:n_undo], nomove, seg, phi, grad, coeffs, f_origin, f_spacing,
                       f_outside, f_R, f_skin, far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius,
                       t_slope, t_flen, t_members, w)
         for k in range(K):
@@ -425,7 +427,7 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
                 iterations[k] = it + 1
                 if ok[k] and (seg_max[k] < tol or settled[k]) and depth[k] < 10 * tol:
                     converged[k] = True
-    _evaluate(X, everything, nomove, False, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
+    _evaluate(X, everything, nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
               far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members, w)
     return phi, iterations, converged, failed
 

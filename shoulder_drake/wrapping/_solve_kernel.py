@@ -174,6 +174,27 @@ def _merit(rows, Xr, phir, first, last, seg, A, B, K, tol, out):  # pragma: no c
 
 
 @njit(cache=True)
+def _project(X, rows, phi, grad, tol, overshoot, out):  # pragma: no cover - compiled
+    """Move each node of ``rows`` that lies deeper than ``tol`` inside a body back along that body's gradient
+    (one Newton step per body, body by body, with the distances from before the projection, as the reference;
+    ``overshoot`` >= 1 scales the step); the moved rows go into ``out``, their count is returned."""
+    n = 0
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        moved = False
+        for b in range(phi.shape[1]):
+            if phi[i, b] < -tol:
+                moved = True
+                f = phi[i, b] / max(grad[i, b, 0] ** 2 + grad[i, b, 1] ** 2 + grad[i, b, 2] ** 2, 1e-12)
+                for a in range(3):
+                    X[i, a] -= f * grad[i, b, a] * overshoot
+        if moved:
+            out[n] = i
+            n += 1
+    return n
+
+
+@njit(cache=True)
 def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin, h_body,
                h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members, tol, max_iterations,
                trust_m, mu, margin, max_inner):  # pragma: no cover - compiled
@@ -197,27 +218,11 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
     _evaluate(X, everything, nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
               far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members, w)
     # Initial projection of penetrating nodes (cold starts begin inside bones).
+    deep_rows = np.empty(M, np.int64)
     for _ in range(50):
-        n_deep = 0
-        deep_rows = np.empty(M, np.int64)
-        for i in range(M):
-            d = False
-            for b in range(nb):
-                if phi[i, b] < -tol:
-                    d = True
-            if d:
-                deep_rows[n_deep] = i
-                n_deep += 1
+        n_deep = _project(X, everything, phi, grad, tol, 1.05, deep_rows)
         if n_deep == 0:
             break
-        for jj in range(n_deep):
-            i = deep_rows[jj]
-            for b in range(nb):
-                if phi[i, b] < -tol:
-                    g2 = max(grad[i, b, 0] ** 2 + grad[i, b, 1] ** 2 + grad[i, b, 2] ** 2, 1e-12)
-                    f = phi[i, b] / g2
-                    for a in range(3):
-                        X[i, a] -= f * grad[i, b, a] * 1.05
         _evaluate(X, deep_rows[:n_deep], nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside,
                   f_R, f_skin, far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope,
                   t_flen, t_members, w)
@@ -308,26 +313,9 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
         _evaluate(X, rows, moved, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside, f_R, f_skin,
                   far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope, t_flen, t_members, w)
         # Project nodes that went inside back onto the surface (one Newton step per body).
-        n_in = 0
         in_rows = np.empty(R, np.int64)
-        for j in range(R):
-            i = rows[j]
-            inside = False
-            for b in range(nb):
-                if phi[i, b] < -tol:
-                    inside = True
-            if inside:
-                in_rows[n_in] = i
-                n_in += 1
+        n_in = _project(X, rows, phi, grad, tol, 1.0, in_rows)
         if n_in > 0:
-            for b in range(nb):  # body by body with the distances from before the projection, as the reference
-                for jj in range(n_in):
-                    i = in_rows[jj]
-                    if phi[i, b] < -tol:
-                        g2 = max(grad[i, b, 0] ** 2 + grad[i, b, 1] ** 2 + grad[i, b, 2] ** 2, 1e-12)
-                        f = phi[i, b] / g2
-                        for a in range(3):
-                            X[i, a] -= f * grad[i, b, a]
             _evaluate(X, in_rows[:n_in], nomove, seg, phi, grad, coeffs, f_origin, f_spacing, f_outside,
                       f_R, f_skin, far_margin, h_body, h_centres, h_radius, t_pts, t_off, t_R, t_radius, t_slope,
                       t_flen, t_members, w)

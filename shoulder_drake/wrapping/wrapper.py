@@ -185,7 +185,7 @@ class Wrapper:
         return [self.ids.index(m) for m in chosen]
 
     # -- solving ------------------------------------------------------------
-    def solve(self, idx: list[int], R_JH: np.ndarray, X0: np.ndarray) -> Solved:
+    def solve(self, idx: list[int], R_JH: np.ndarray, X0: np.ndarray, tol_m: float | None = None) -> Solved:
         """One batched solve of the segments ``idx`` at humerus orientation ``R_JH`` (3, 3).
 
         Parameters
@@ -195,13 +195,16 @@ class Wrapper:
         R_JH : (3, 3) float
         X0 : (M, 3) float, m
             Initial interior nodes in J, stacked in the order of ``idx``.
+        tol_m : float, m, optional
+            Stopping tolerance instead of ``options.solver.tol_m`` (the intermediate steps of a continuation).
 
         Returns
         -------
         Solved
         """
         chain, A, B, bodies, holes, tunnels = self.problem(idx, R_JH)
-        res = solve_fields(chain, X0, A, B, bodies, self.options.solver, holes, tunnels)
+        settings = self.options.solver if tol_m is None else dataclasses.replace(self.options.solver, tol_m=tol_m)
+        res = solve_fields(chain, X0, A, B, bodies, settings, holes, tunnels)
         return Solved(chain, A, B, res)
 
     def problem(self, idx: list[int], R_JH: np.ndarray) -> tuple[Chain, np.ndarray, np.ndarray, tuple[FieldBody, ...],
@@ -338,7 +341,8 @@ class Wrapper:
         for t in np.linspace(0.0, 1.0, n_steps + 1)[1:]:
             R = slerp([t]).as_matrix()[0] if t < 1.0 else R_target
             X = self.carry(idx, X, R_prev, R, None if result is None else result.result.phi)
-            result = self.solve(idx, R, X)
+            # The intermediate steps only carry the route: a looser tolerance (the last one uses the solver's).
+            result = self.solve(idx, R, X, None if t == 1.0 else self.options.continuation_tol_m)
             X = result.result.nodes
             iters += result.result.iterations
             R_prev = R

@@ -294,12 +294,11 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
             continue
         # Per-segment trust radius.
         seg_max[:] = 0.0
-        step = np.empty(R)
         for j in range(R):
-            step[j] = np.sqrt(delta[j, 0] ** 2 + delta[j, 1] ** 2 + delta[j, 2] ** 2)
+            step = np.sqrt(delta[j, 0] ** 2 + delta[j, 1] ** 2 + delta[j, 2] ** 2)
             k = seg[rows[j]]
-            if step[j] > seg_max[k]:
-                seg_max[k] = step[j]
+            if step > seg_max[k]:
+                seg_max[k] = step
         for k in range(K):
             scale[k] = min(1.0, trust[k] / max(seg_max[k], 1e-300))
         moved = np.empty(R)

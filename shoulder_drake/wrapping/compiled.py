@@ -65,7 +65,6 @@ def solve_fields(chain: Chain, X0: np.ndarray, A: np.ndarray, B: np.ndarray, bod
     Parameters and result as :func:`.solver.solve_strings`, with ``bodies``
     given as :class:`FieldBody` and ``tunnels`` as :class:`Tunnel`.
     """
-    from ._field_kernel import evaluate_field  # noqa: F401  (compiles the shared kernels first)
     from ._solve_kernel import solve_loop
 
     K = len(chain.counts)
@@ -96,6 +95,7 @@ def solve_fields(chain: Chain, X0: np.ndarray, A: np.ndarray, B: np.ndarray, bod
         t_radius, t_slope, t_flen, t_members, float(s.tol_m), int(s.max_iterations), float(s.trust_m),
         float(s.penalty), float(s.active_margin_m), _MAX_INNER)
     return SolveResult(nodes=X, phi=phi, iterations=iterations, converged=converged, failed=failed)
+
 
 def string_path(fields: Sequence["DistanceField"], A: np.ndarray, B: np.ndarray, n_nodes: int = 48,
                 via: np.ndarray | None = None, settings: SolverSettings | None = None

@@ -30,10 +30,11 @@ under 10 um while its merit stalls) and no node is deeper than ``10 tol``
 inside a body.
 
 Entry points: :func:`solve_strings` relaxes a batch of strings given as a
-:class:`Chain` against arbitrary body evaluators (the wrapper calls it
-through :meth:`.Wrapper.solve`, which returns a :class:`Solved`);
-:func:`.compiled.string_path` is the general one-string form for fixed
-obstacles given as distance fields.
+:class:`Chain` against arbitrary body evaluators: the readable reference
+and test oracle of :func:`.compiled.solve_fields`, the same loop compiled
+for bodies that are distance fields, which :meth:`.Wrapper.solve` calls
+(it returns a :class:`Solved`); :func:`.compiled.string_path` is the
+general one-string form for fixed obstacles given as distance fields.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from shoulder_drake.contact import ArticularParameters, build_articular, foundation_modulus
-from shoulder_drake.contact._newton import newton_broyden
+from shoulder_drake.contact._newton import Backtrack, newton_broyden
 from shoulder_drake.contact.equilibrium import STATUSES, solve_equilibrium
 from shoulder_drake.contact.plant import build_plant
 from shoulder_drake.contact.stability import (
@@ -157,6 +157,50 @@ def test_newton_broyden_solves_linear_systems(entries, b):
     assert res.converged and res.iterations <= 2 and res.evaluations <= 4 + 2
     assert np.allclose(res.x, np.linalg.solve(A, b), atol=1e-8)
     assert np.allclose(res.J, A, atol=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=9, max_size=9), st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+def test_a_wrong_warm_jacobian_is_refreshed_before_halving(entries, b):
+    """Handed -A for r = A x - b, the full step climbs; the refresh forms A and the next full step is exact.
+
+    Evaluations: the start, the failed step, three forward differences and the exact step.  Without the
+    refresh the same start halves and rank-one-updates its way down in many more.
+    """
+    A = np.reshape(entries, (3, 3)) + 4 * np.eye(3)
+    b = np.asarray(b)
+    assume(np.linalg.cond(A) < 50 and np.linalg.norm(b) > 1e-3)
+
+    def run(refresh):
+        return newton_broyden(lambda x: (A @ x - b, None), np.zeros(3), converged=lambda r: np.linalg.norm(r) <= 1e-9,
+                              max_iterations=40, jacobian=-A, fd_steps=(1e-3,) * 3,
+                              backtrack=Backtrack(refresh=refresh))
+
+    res = run(True)
+    assert res.converged and res.evaluations == 6 and res.iterations == 1
+    assert np.allclose(res.x, np.linalg.solve(A, b), atol=1e-8)
+    slow = run(False)
+    assert slow.evaluations > res.evaluations
+
+
+def test_a_solve_with_no_root_stops_as_stalled():
+    """r = (x^2 + 1, y) has no root: the fresh-Jacobian steps stop gaining and the solve says so, early."""
+    def r(x):
+        return np.array([x[0] ** 2 + 1.0, x[1]]), None
+
+    res = newton_broyden(r, np.array([0.5, 0.2]), converged=lambda v: np.linalg.norm(v) <= 1e-6, max_iterations=40,
+                         fd_steps=(1e-6, 1e-6), backtrack=Backtrack(refresh=True, stall_steps=2))
+    assert not res.converged and res.why == "stalled" and res.iterations < 20
+    assert abs(res.x[0]) < 0.2  # it stopped near the least |r|, x = 0
+    never = newton_broyden(r, np.array([0.5, 0.2]), converged=lambda v: np.linalg.norm(v) <= 1e-6, max_iterations=40,
+                           fd_steps=(1e-6, 1e-6), backtrack=Backtrack(refresh=True))
+    assert never.why == "max_iterations"
+
+
+def test_a_refreshing_backtrack_needs_difference_steps():
+    with pytest.raises(InputError, match="fd_steps"):
+        newton_broyden(lambda x: (x, None), np.ones(2), converged=lambda r: False, max_iterations=2,
+                       jacobian=np.eye(2), backtrack=Backtrack(refresh=True))
 
 
 def test_equilibrium_to_dict_is_the_cli_report(plant):

@@ -149,9 +149,9 @@ def test_rest_paths_are_complete(anatomy, rest):
 def _depth(anatomy, paths, exempt):
     """Deepest path node inside either bone (exact meshes), outside the origin exemption balls."""
     worst = 0.0
-    for mp in paths:
-        R = mp.pose.R_JH
-        for p, m in zip(mp, anatomy.muscles):
+    for mps in paths:
+        R = mps.pose.R_JH
+        for p, m in zip(mps, anatomy.muscles):
             q = p.points[1:-1]
             worst = max(worst, -anatomy.humerus.signed_distance(q @ R).min())
             far = np.linalg.norm(q - m.p_J_origin, axis=1) > exempt

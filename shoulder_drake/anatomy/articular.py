@@ -435,9 +435,9 @@ def socket_solid(glenoid: Glenoid, head_radius: float, params: ArticularParamete
     for k in range(layers):
         lo_, hi_ = k * m, (k + 1) * m
         for tri in tris:
-            i, j, l = sorted(tri)
-            tets += [(i + lo_, j + lo_, l + lo_, l + hi_), (i + lo_, j + lo_, l + hi_, j + hi_),
-                     (i + lo_, j + hi_, l + hi_, i + hi_)]
+            i, j, k3 = sorted(tri)
+            tets += [(i + lo_, j + lo_, k3 + lo_, k3 + hi_), (i + lo_, j + lo_, k3 + hi_, j + hi_),
+                     (i + lo_, j + hi_, k3 + hi_, i + hi_)]
     T = np.array(tets)
     a_, b_, c_, d_ = (V[T[:, k]] for k in range(4))
     neg = np.einsum("ij,ij->i", np.cross(b_ - a_, c_ - a_), d_ - a_) < 0

@@ -42,6 +42,14 @@ class Backtrack:
     shrink: float = 0.5
     tries: int = 8
     min_fraction: float = 0.02
+    #: Before halving, form the Jacobian afresh by forward differences at x (once per x) and retry the
+    #: full step: a stale Broyden Jacobian (a warm start from another load) otherwise costs a run of
+    #: halvings and rank-one updates, where the fresh one usually steps straight to the seat.
+    refresh: bool = False
+    #: Stop (``why="stalled"``) after this many steps in a row on a fresh Jacobian that each lowered |r|
+    #: by less than ``stall_fraction`` (0: never): the iteration is stuck where no seat is near.
+    stall_steps: int = 0
+    stall_fraction: float = 0.01
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -141,29 +149,37 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
 
     if not np.all(np.isfinite(r)):
         return result(0, False, "non_finite")
-    if J is None:
-        if fd_steps is None:
-            raise InputError("fd_steps must be given when jacobian is None (the start Jacobian is formed by "
-                             "forward differences), given neither.")
-        J = np.empty((len(r), len(x)))
+    if (J is None or (backtrack is not None and backtrack.refresh)) and fd_steps is None:
+        raise InputError("fd_steps must be given when jacobian is None or the backtracking refreshes it (the "
+                         "Jacobian is formed by forward differences), given neither.")
+
+    def fd_jacobian() -> np.ndarray:
+        out = np.empty((len(r), len(x)))
         for k, h in enumerate(fd_steps):
             e = np.zeros(len(x))
             e[k] = h
-            J[:, k] = (evaluate(x + e)[0] - r) / h
+            out[:, k] = (evaluate(x + e)[0] - r) / h
+        return out
+
+    fresh = J is None  # J was formed by forward differences at the current x
+    if J is None:
+        J = fd_jacobian()
+    stalled = 0
+
+    def newton_step() -> np.ndarray | None:
+        if linear == "lstsq":
+            return _limit(-np.linalg.lstsq(J, r, rcond=None)[0], limits)
+        try:
+            return _limit(-np.linalg.solve(J, r), limits)
+        except np.linalg.LinAlgError:
+            return None if singular_step is None else _limit(singular_step(r), limits)
 
     for it in range(max_iterations):
         if done(r):
             return result(it, True, "converged")
-        if linear == "lstsq":
-            dx = -np.linalg.lstsq(J, r, rcond=None)[0]
-        else:
-            try:
-                dx = -np.linalg.solve(J, r)
-            except np.linalg.LinAlgError:
-                if singular_step is None:
-                    return result(it, False, "singular")
-                dx = singular_step(r)
-        dx = _limit(dx, limits)
+        dx = newton_step()
+        if dx is None:
+            return result(it, False, "singular")
         if backtrack is None:
             x_new = x + dx
             r_new, aux_new = evaluate(x_new)
@@ -175,17 +191,29 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
                 r_new, aux_new = evaluate(x_new)
                 if np.linalg.norm(r_new) < np.linalg.norm(r) or lam < backtrack.min_fraction:
                     break
+                if lam == 1.0 and backtrack.refresh and not fresh:
+                    J, fresh = fd_jacobian(), True
+                    dx = newton_step()
+                    if dx is None:
+                        return result(it, False, "singular")
+                    continue  # the full step again, on the fresh Jacobian
                 lam *= backtrack.shrink
             s = x_new - x  # the step actually taken (backtracked)
+            if backtrack.stall_steps:
+                small = fresh and np.linalg.norm(r_new) > (1.0 - backtrack.stall_fraction) * np.linalg.norm(r)
+                stalled = stalled + 1 if small else 0
         if not np.all(np.isfinite(r_new)):  # nothing to learn from: keep J finite, report where it broke
             x, r, aux = x_new, r_new, aux_new
             return result(it + 1, False, "non_finite")
         if s @ s > 0:
             J = J + np.outer(r_new - r - J @ s, s) / (s @ s)  # Broyden's good update
+            fresh = False
         x, r, aux = x_new, r_new, aux_new
         why = stop(x, aux) if stop is not None else None
         if why:
             return result(it + 1, False, why)
+        if backtrack is not None and backtrack.stall_steps and stalled >= backtrack.stall_steps and not done(r):
+            return result(it + 1, False, "stalled")
     if check_last and done(r):
         return result(max_iterations, True, "converged")
     return result(max_iterations, False, "max_iterations")

@@ -9,8 +9,11 @@ fixed over these sub-millimetre translations.
 
 Solver: Newton with a finite-difference Jacobian on the first iteration and
 Broyden updates after it (each contact evaluation costs ~10 ms), a 0.25 mm
-step limit and backtracking on |r|.  Warm starts reuse the previous
-solution and Jacobian.  ``StaticEquilibriumProblem`` cannot be used: it
+step limit and backtracking on |r|; a step that fails on the Broyden
+Jacobian is retried on a fresh finite-difference one before it is halved,
+and two fresh steps in a row that each lower |r| by less than 1 % end the
+solve (stuck where no seat is: classified as below).  Warm starts reuse the
+previous solution and Jacobian.  ``StaticEquilibriumProblem`` cannot be used: it
 does not support hydroelastic contact.
 
 With ``solve_equilibrium_free`` the humerus also rotates about its head
@@ -57,6 +60,12 @@ SEATED = "converged"
 STATUSES = ("converged", "no_contact", "dislocated", "not_converged")
 
 _NAN3 = (float("nan"),) * 3
+
+#: The seat's line search: a fresh forward-difference Jacobian before any halving (a warm start's
+#: Broyden Jacobian from another load sent the main job's hardest seats through 50-90 contact
+#: evaluations of halvings; 2.5x fewer evaluations over its 54 seats, the seats within 1 um), and a
+#: stop after two fresh-Jacobian steps that each gain < 1 % (a head riding the rim: 210 -> 25).
+_BACKTRACK = Backtrack(refresh=True, stall_steps=2)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -226,7 +235,7 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
         residual, (-1e-5 * n) if p0 is None else finite_array("p0", p0, (3,)),
         converged=lambda r: np.linalg.norm(r) <= tol, max_iterations=max_iterations,
         jacobian=None if J0 is None else finite_array("J0", J0, (3, 3)), fd_steps=(fd_step_m,) * 3,
-        step_limits=max_step_m, singular_step=lambda r: -r / scale * 1e-4, backtrack=Backtrack(),
+        step_limits=max_step_m, singular_step=lambda r: -r / scale * 1e-4, backtrack=_BACKTRACK,
         stop=left_socket, check_last=True)
     F, infos = res.aux
     if res.converged:

@@ -1,4 +1,5 @@
-"""One process pool for every parallel sweep (wrapping blocks, stability-table rows).
+"""One process pool for every parallel sweep (wrapping blocks, stability-table rows), and one
+worker beside the caller (:func:`beside`: the study wraps while it builds the contact model).
 
 ``map_jobs(fn, jobs, state=..., processes=n)`` returns ``[fn(state, job) for
 job in jobs]`` in order.  With ``n > 1`` it runs a
@@ -19,7 +20,8 @@ from __future__ import annotations
 
 import signal
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Callable, Sequence, TypeVar
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from ._checks import positive_int
 
@@ -110,4 +112,44 @@ def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None,
     return out
 
 
-__all__ = ["map_jobs"]
+class _Later:
+    """:func:`beside` on one process: ``fn(state, job)`` runs when its result is first asked for."""
+
+    def __init__(self, fn: Callable, state: Any, job: Any) -> None:
+        self._call = (fn, state, job)
+        self._out: list = []
+
+    def result(self) -> Any:
+        if not self._out:
+            fn, state, job = self._call
+            self._out.append(fn(state, job))
+        return self._out[0]
+
+
+@contextmanager
+def beside(fn: Callable[[Any, J], R], job: J, *, state: Any = None, processes: int = 2) -> Iterator[Any]:
+    """Run ``fn(state, job)`` in one worker process while the ``with`` block goes on.
+
+    Yields an object whose ``result()`` waits for the value (and re-raises
+    the worker's exception).  ``state`` reaches the worker as in
+    :func:`map_jobs` (inherited under ``fork``); ``job`` and the result are
+    pickled.  With ``processes`` == 1 nothing starts: ``fn`` runs in this
+    process when ``result()`` is first called.  An exception or Ctrl-C in the
+    block terminates the worker; leaving the block waits for it.
+    """
+    processes = positive_int("processes", processes)
+    if processes == 1:
+        yield _Later(fn, state, job)
+        return
+    ex = ProcessPoolExecutor(max_workers=1, initializer=_init, initargs=(fn, state))
+    try:
+        yield ex.submit(_call, job)
+    except BaseException:
+        _terminate(ex)
+        ex.shutdown(wait=False)
+        _forget(ex)
+        raise
+    ex.shutdown(wait=True)
+
+
+__all__ = ["map_jobs", "beside"]

@@ -39,9 +39,10 @@ def test_rows_balance_and_seat(anatomy, study):
     asfe = study.method_rows("asfe")
     assert asfe[2].joint_reaction_N > asfe[1].joint_reaction_N > asfe[0].joint_reaction_N
     t = study.timings_s
-    stages = ("contact_build", "stability_table", "wrapping", "forces", "equilibrium")
-    # The stages are timed one after another inside the total.
+    stages = ("contact_build", "stability_table", "forces", "equilibrium")
+    # The stages are timed one after another inside the total; the wrapping ran beside the first two.
     assert all(t[k] > 0 for k in stages if k != "stability_table") and sum(t[k] for k in stages) <= t["total"]
+    assert 0 < t["wrapping"] <= t["total"] - t["forces"] - t["equilibrium"]
 
 
 def test_limits_are_the_contact_model_ratios_times_the_margin(study):
@@ -92,11 +93,18 @@ def test_figures_drawn_on_two_processes_are_the_same_files(study, tmp_path):
         write_figures(study, tmp_path, names=("fig99.png",))
 
 
-def test_same_numbers_run_to_run(anatomy, study):
+def test_same_numbers_run_to_run_and_on_one_process(anatomy, study):
+    """The fixture ran on two processes (wrapping beside the contact build, the methods shared out)."""
     from shoulder_drake.studies.bench import _numbers
+    from shoulder_drake.studies.elevation import _method_groups
 
-    again = elevation_study(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"))
+    again = elevation_study(anatomy, np.radians([0.0, 30.0, 60.0]), ("asfe", "sum-stress2"), processes=1)
     assert _numbers(again) == _numbers(study)
+    assert _method_groups(("asfe", "sum-stress2"), 2) == [("asfe",), ("sum-stress2",)]
+    groups = _method_groups(sd.METHODS, 2)
+    assert len(groups) == 2 and sorted(m for g in groups for m in g) == sorted(sd.METHODS)
+    assert all(list(g) == [m for m in sd.METHODS if m in g] for g in groups)  # each in the given order
+    assert _method_groups(sd.METHODS, 1) == [tuple(sd.METHODS)]
 
 
 def test_supraspinatus_tear_shifts_load_to_the_deltoid(anatomy):

@@ -195,17 +195,17 @@ def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: lis
     """
     from ..contact.stability import stability_table
 
+    from .._pool import map_jobs
+
     timings["forces"] = 0.0
+    groups = _method_groups(s.methods, s.processes)
     while True:
         crit = _criterion(compressions, table, s.margin)
         t0 = time.perf_counter()
         sols: dict[tuple[str, int], tuple[ForceSolution, float]] = {}
-        for m in s.methods:
-            for k, prob in enumerate(progress(problems, desc=f"forces ({m})")):
-                t1 = time.perf_counter()
-                sol = solve_forces(prob, m, crit if s.stability == "ratio" else None)
-                sols[m, k] = (sol, time.perf_counter() - t1)
-            log.info("elevation: forces by %s at %d poses", m, len(problems))
+        state = (problems, crit if s.stability == "ratio" else None)
+        for group in map_jobs(_solve_methods, groups, state=state, processes=min(s.processes, len(groups))):
+            sols.update(group)
         timings["forces"] += time.perf_counter() - t0
         c_max = max((v.compression_N for v, _ in sols.values() if np.isfinite(v.compression_N)), default=0.0)
         ladder = [c for c in EXTENSION_COMPRESSIONS_N if c > compressions[-1]]
@@ -217,6 +217,44 @@ def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: lis
         table += list(stability_table(cp, [c_new], processes=s.processes, frame=frame, cache=cache))
         compressions.append(c_new)
         timings["stability_table"] += time.perf_counter() - t0
+
+
+#: Relative cost of one solve by each method (main job: ASFE 80 ms, min-max-stress and sum-activation3
+#: 25 ms, the QPs 4-9 ms), to share the methods out over two processes.
+_METHOD_COST = {"asfe": 80.0, "min-max-stress": 25.0, "sum-activation3": 25.0}
+
+
+def _method_groups(methods: Sequence[str], processes: int) -> list[tuple[str, ...]]:
+    """The methods in (up to) two groups of about equal cost, each in the given order."""
+    if processes == 1 or len(methods) == 1:
+        return [tuple(methods)]
+    load, groups = [0.0, 0.0], [[], []]
+    for m in sorted(methods, key=lambda m: -_METHOD_COST.get(m, 8.0)):
+        i = int(load[1] < load[0])
+        groups[i].append(m)
+        load[i] += _METHOD_COST.get(m, 8.0)
+    return [tuple(m for m in methods if m in g) for g in groups if g]
+
+
+def _solve_methods(state, methods: tuple[str, ...]) -> dict[tuple[str, int], tuple[ForceSolution, float]]:
+    """(method, pose index) -> (solution, seconds) for ``methods`` at every problem (a worker's share)."""
+    problems, crit = state
+    out = {}
+    for m in methods:
+        for k, prob in enumerate(progress(problems, desc=f"forces ({m})")):
+            t1 = time.perf_counter()
+            out[m, k] = (solve_forces(prob, m, crit), time.perf_counter() - t1)
+        log.info("elevation: forces by %s at %d poses", m, len(problems))
+    return out
+
+
+def _wrap(anatomy: Anatomy, job: tuple) -> tuple[list, float]:
+    """The study's paths and the seconds they took; ``job`` = (poses, processes)."""
+    from ..wrapping import wrap_many
+
+    poses, processes = job
+    t0 = time.perf_counter()
+    return wrap_many(anatomy, poses, processes=processes, progress=False), time.perf_counter() - t0
 
 
 def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
@@ -302,11 +340,16 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
     ElevationStudy
         One :class:`StudyRow` per method x pose (methods outer), per-stage
         ``timings_s`` (``contact_build``, ``stability_table``, ``wrapping``,
-        ``forces``, ``equilibrium``, ``total``), the parameters.
+        ``forces``, ``equilibrium``, ``total``), the parameters.  With two or
+        more processes the wrapping of up to ``anchor_every`` poses runs in a
+        worker beside the contact build and the stability table (``wrapping``
+        is then the worker's own time, not in addition), and the force methods
+        are shared out over two processes.
     """
+    from .._pool import beside
     from ..contact.plant import build_plant
     from ..contact.stability import stability_table
-    from ..wrapping import wrap_many
+    from ..wrapping import WrapOptions
 
     s = _validate(anatomy, elevations_rad, method, load=load, hand_load_N=hand_load_N, disable=disable,
                   body_mass_kg=body_mass_kg, articular=articular, stability=stability,
@@ -314,23 +357,28 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
                   processes=processes)
     timings: dict[str, float] = {}
     t_all = t0 = time.perf_counter()
-    cp = build_plant(anatomy, s.articular)
-    timings["contact_build"] = time.perf_counter() - t0
-    log.info("elevation: contact model built in %.1f s", timings["contact_build"])
-    # Stability is judged in the socket's own frame: a version or inclination
-    # what-if turns it, and the joint reaction is decomposed and limited
-    # relative to the turned socket.
-    socket = cp.socket_glenoid
-    frame = (socket.normal, socket.superior, socket.anterior)
-    compressions = list(s.compressions_N)
-    t0 = time.perf_counter()
-    table = list(stability_table(cp, compressions, processes=s.processes, frame=frame, cache=cache))
-    timings["stability_table"] = time.perf_counter() - t0
-    log.info("elevation: stability ratios at %d compressions in %.1f s", len(compressions),
-             timings["stability_table"])
-    t0 = time.perf_counter()
-    sweep = wrap_many(anatomy, s.poses, processes=s.processes, progress=False)
-    timings["wrapping"] = time.perf_counter() - t0
+    # The paths need nothing of the contact model: on two processes a worker wraps while this one builds
+    # it.  (A sweep of several blocks is shared out over the processes instead, after the build.)  Drake
+    # is imported before the worker starts: Ctrl-C inside its import surfaces as an ImportError.
+    import pydrake.multibody.plant  # noqa: F401
+    one_block = len(s.poses) <= WrapOptions().anchor_every
+    job = (s.poses, 1 if one_block else s.processes)
+    with beside(_wrap, job, state=anatomy, processes=s.processes if one_block else 1) as wrapping:
+        cp = build_plant(anatomy, s.articular)
+        timings["contact_build"] = time.perf_counter() - t0
+        log.info("elevation: contact model built in %.1f s", timings["contact_build"])
+        # Stability is judged in the socket's own frame: a version or inclination
+        # what-if turns it, and the joint reaction is decomposed and limited
+        # relative to the turned socket.
+        socket = cp.socket_glenoid
+        frame = (socket.normal, socket.superior, socket.anterior)
+        compressions = list(s.compressions_N)
+        t0 = time.perf_counter()
+        table = list(stability_table(cp, compressions, processes=s.processes, frame=frame, cache=cache))
+        timings["stability_table"] = time.perf_counter() - t0
+        log.info("elevation: stability ratios at %d compressions in %.1f s", len(compressions),
+                 timings["stability_table"])
+        sweep, timings["wrapping"] = wrapping.result()
     log.info("elevation: wrapped %d poses in %.1f s", len(s.poses), timings["wrapping"])
     problems = [ForceProblem.from_paths(anatomy, paths, s.load_at(pose), disable=s.disable, glenoid=socket)
                 for pose, paths in zip(s.poses, sweep)]

@@ -79,8 +79,22 @@ def _note(ax, x: float, y: float, text: str, va: str) -> None:
 #: The figures, in the order they are written.
 FIGURES = ("fig36_moment_arms.png", "fig37_muscle_forces.png", "fig38_joint_reaction.png", "fig39_translations.png",
            "fig40_rc_supplement.png")
-#: How the figures are shared out over two processes (about 2 s of drawing each).
-_SHARES = (("fig36_moment_arms.png",), FIGURES[1:])
+#: How the figures are shared out over two processes (about 1.9 s of drawing each: Fig. 37 1.6 s,
+#: Fig. 36 1.2 s, the others 0.2-0.45 s).
+_SHARES = ((FIGURES[1], FIGURES[2]), (FIGURES[0], FIGURES[3], FIGURES[4]))
+#: Fixed margins (figure fractions): what ``tight_layout`` found for the main job, padded by about
+#: 1 % for longer tick labels.  ``tight_layout`` measured every tick label and title once more
+#: and left a layout placeholder that made ``savefig`` draw the figure twice: half the drawing time.
+_MARGINS = {
+    "fig36_moment_arms.png": dict(left=0.06, right=0.99, bottom=0.06, top=0.935, wspace=0.2, hspace=0.16),
+    "fig37_muscle_forces.png": dict(left=0.066, right=0.99, bottom=0.06, top=0.915, wspace=0.22, hspace=0.16),
+    "fig38_joint_reaction.png": dict(left=0.1, right=0.98, bottom=0.115, top=0.93),
+    "fig39_translations.png": dict(left=0.08, right=0.985, bottom=0.12, top=0.865, wspace=0.18),
+    "fig40_rc_supplement.png": dict(left=0.075, right=0.98, bottom=0.115, top=0.89),
+}
+#: Titles at a fixed height above their axes (no tick labels on top): matplotlib's automatic title
+#: placement measured every axis's ticks again at each draw (a quarter of Fig. 36's time).
+_TITLE_Y = 1.0
 
 
 def write_figures(study: ElevationStudy, out: Path, *, processes: int = 1,
@@ -137,7 +151,7 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
     paths = []
 
     def save(fig, name: str) -> None:
-        fig.tight_layout()
+        fig.subplots_adjust(**_MARGINS[name])
         paths.append(out / name)
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
@@ -163,7 +177,7 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
             _note(ax, 0.02, 0.02, _ref_text(t4, ids) + ("\n(dotted: the value; single constant, "
                   "indicative only)" if values else "") if ids else
                   "no elevation moment-arm data in the reference collection", "bottom")
-            ax.set_title(title, fontsize=9)
+            ax.set_title(title, fontsize=9, y=_TITLE_Y)
             ax.set_ylabel("moment arm (mm, + abducts)", fontsize=8)
             ax.legend(fontsize=6, loc="upper right")
         for ax in axes[-1]:
@@ -206,7 +220,7 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
             ax.set_ylim(y_ref - 3 * bar, 1.6 * top)  # head room for the reference text
             _note(ax, 0.02, 0.98, _ref_text(t6, [r for r, _ in refs]) if refs else
                   "no EMG data for this group in the reference collection", "top")
-            ax.set_title(title, fontsize=9)
+            ax.set_title(title, fontsize=9, y=_TITLE_Y)
             ax.set_ylabel("force (N)", fontsize=8)
         for ax in axes[-1]:
             ax.set_xlabel("GH elevation (deg)")
@@ -231,7 +245,7 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
         ax.set_ylim(0, max(290.0, 1.1 * top))
         ax.set_xlabel("GH elevation (deg)")
         ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
-        ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8)
+        ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8, y=_TITLE_Y)
         ax.legend(fontsize=8, loc="lower right")
         save(fig, "fig38_joint_reaction.png")
 
@@ -251,7 +265,7 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
             ax.axhline(0, color="0.6", lw=0.6)
             ax.set_xlabel("GH elevation (deg)")
             ax.set_ylabel("head-centre translation from the unloaded seat (mm)")
-            ax.set_title(f"{t}; x = no seat (dislocated)", fontsize=9)
+            ax.set_title(f"{t}; x = no seat (dislocated)", fontsize=9, y=_TITLE_Y)
         axes[0].legend(fontsize=8)
         fig.suptitle("Humeral head translations (thesis Fig. 39). No translation data in the reference collection; "
                      "grey band: +-1 mm, the range the thesis reports" + what_if, fontsize=9)
@@ -272,7 +286,7 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
         ax.set_xlabel("GH elevation (deg)")
         ax.set_ylabel("rotator-cuff ground level (% Fmax)")
         ax.set_title("Supplementary rotator-cuff activity for stability (thesis Fig. 40; ASFE only: the QPs enforce "
-                     "the limit directly).\nNo such data in the reference collection" + what_if, fontsize=9)
+                     "the limit directly).\nNo such data in the reference collection" + what_if, fontsize=9, y=_TITLE_Y)
         save(fig, "fig40_rc_supplement.png")
     return paths
 

@@ -1,7 +1,7 @@
 """The one on-disk cache: folder, content keys, atomic writes, validated loads.
 
-Every prepared artefact (distance fields, rest routes, articular meshes,
-stability-table rows, compiled kernels) lives below one folder,
+Every prepared artefact (built anatomies, distance fields, rest routes, articular
+meshes, stability-table rows, compiled kernels) lives below one folder,
 ``$SHOULDER_DRAKE_CACHE`` or the user cache folder.  The rules:
 
 * Entries are *content-addressed*: the file name carries a hash of
@@ -26,6 +26,7 @@ import hashlib
 import io
 import json
 import os
+import pickle
 import tempfile
 import zipfile
 from pathlib import Path
@@ -224,6 +225,43 @@ def load_json(relative: str, check: Callable[[Any], None] | None = None) -> Any 
         return None
 
 
+_PICKLE_TAG = "shoulder_drake-pickle"
+
+
+def save_pickle(relative: str, obj: Any) -> Path:
+    """Write one of this package's own objects (a built anatomy) as a checksummed pickle entry (atomic).
+
+    The header line holds a tag, :data:`FORMAT` and the payload's SHA-256,
+    checked before anything is unpickled.  (The cache folder's owner already
+    trusts it with pickles: numba's kernel index is one.)
+    """
+    payload = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    head = f"{_PICKLE_TAG} {FORMAT} {hashlib.sha256(payload).hexdigest()}\n".encode()
+    return _atomic_write(write_root() / relative, head + payload)
+
+
+def load_pickle(relative: str, check: Callable[[Any], None] | None = None) -> Any | None:
+    """The object of a valid pickle entry, or None when there is none or it is damaged (warned)."""
+    path = _find(relative)
+    if path is None:
+        return None
+    try:
+        head, sep, payload = path.read_bytes().partition(b"\n")
+        parts = head.decode("ascii").split(" ")
+        if not sep or len(parts) != 3 or parts[:2] != [_PICKLE_TAG, str(FORMAT)]:
+            raise ValueError("unknown format")
+        if hashlib.sha256(payload).hexdigest() != parts[2]:
+            raise ValueError("checksum mismatch")
+        obj = pickle.loads(payload)
+        if check is not None:
+            check(obj)
+        return obj
+    except (OSError, ValueError, UnicodeDecodeError, pickle.UnpicklingError, EOFError, AttributeError, ImportError,
+            TypeError, IndexError) as exc:
+        _damaged(path, exc)
+        return None
+
+
 def _file_digest(path: Path) -> str:
     h = hashlib.sha256()
     with path.open("rb") as fh:
@@ -277,4 +315,4 @@ def numba_cache_dir() -> Path:
 
 
 __all__ = ["cache_root", "write_root", "content_key", "save_arrays", "load_arrays", "save_json", "load_json",
-           "ensure_file", "numba_cache_dir", "ENV"]
+           "save_pickle", "load_pickle", "ensure_file", "numba_cache_dir", "ENV"]

@@ -278,6 +278,56 @@ def test_arrays_are_read_only(anatomy):
         anatomy.scapula.refined_vertices[0, 0] = 1.0
 
 
+
+def _arrays(obj, path="a", seen=None):
+    """Every numpy array reachable from obj (dataclass fields, attributes, tuples, dicts), by path."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return {}
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        return {path: obj}
+    out = {}
+    items = (enumerate(obj) if isinstance(obj, (tuple, list)) else obj.items() if isinstance(obj, dict)
+             else vars(obj).items() if hasattr(obj, "__dict__") and not isinstance(obj, type) else ())
+    for k, v in items:
+        out.update(_arrays(v, f"{path}.{k}", seen))
+    return out
+
+
+def test_a_built_anatomy_is_read_back_from_the_disk_cache(monkeypatch, tmp_path, caplog):
+    from shoulder_drake.anatomy import model
+
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    monkeypatch.setattr(model, "_CACHE", {})
+    built = model.load_anatomy()  # the cache folder is empty: built, and written
+    entries = list((tmp_path / "anatomy").glob("*.pkl"))
+    assert len(entries) == 1
+    monkeypatch.setattr(model, "_CACHE", {})
+    real_build = model._build
+    monkeypatch.setattr(model, "_build", lambda *a, **k: pytest.fail("built again, not read back"))
+    again = model.load_anatomy()
+    assert again is not built and again.identifier == built.identifier
+    a, b = _arrays(built), _arrays(again)
+    assert a.keys() == b.keys() and len(a) > 50
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert not [k for k, v in b.items() if v.flags.writeable]  # read-only again, as built
+    # A damaged entry is never trusted: warned about, built again and rewritten.
+    entries[0].write_bytes(entries[0].read_bytes()[:-100])
+    calls = []
+    monkeypatch.setattr(model, "_build", lambda *a, **k: calls.append(1) or real_build(*a, **k))
+    monkeypatch.setattr(model, "_CACHE", {})
+    with caplog.at_level("WARNING", logger="shoulder_drake"):
+        third = model.load_anatomy()
+    assert calls == [1] and "damaged" in caplog.text and third.identifier == built.identifier
+    monkeypatch.setattr(model, "_CACHE", {})
+    assert model.load_anatomy().identifier == built.identifier and calls == [1]  # the rewritten entry reads
+
+
+def test_built_anatomy_arrays_are_all_read_only(anatomy):
+    assert not [k for k, v in _arrays(anatomy).items() if v.flags.writeable]
+
+
 # -- registration quality gate ------------------------------------------------
 
 def test_default_registration_passes_the_gate(anatomy):

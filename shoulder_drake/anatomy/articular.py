@@ -55,6 +55,7 @@ from .frames import rot_y, rot_z
 from .glenoid import Glenoid
 from .._repr import summary_repr
 from ..errors import InputError
+from .._checks import readonly
 
 
 #: Largest glenoid version or inclination change, rad (45 deg; clinical deformities reach about 30).
@@ -118,7 +119,8 @@ class HeadCap:
             axis /= np.linalg.norm(axis)
             near = on & (u @ axis > np.cos(np.radians(80.0)))
             axis = u[near].mean(0)
-        return cls(radius_m=float(radius_m), axis=axis / np.linalg.norm(axis), half_angle_rad=float(half_angle_rad))
+        return cls(radius_m=float(radius_m), axis=readonly(axis / np.linalg.norm(axis)),
+                   half_angle_rad=float(half_angle_rad))
 
     def radius_at(self, theta: np.ndarray) -> np.ndarray:
         """The cap's radius (m) at angles ``theta`` (rad) from its axis."""

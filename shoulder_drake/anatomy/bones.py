@@ -27,11 +27,12 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 from pathlib import Path
 
-import igl
 import numpy as np
-import trimesh
 
 if TYPE_CHECKING:
+    import igl
+    import trimesh
+
     from .regions import HalfSpaceRegion
 
 from .._checks import finite_array, readonly
@@ -151,6 +152,8 @@ def load_mesh(path: str | Path, argument: str = "mesh") -> trimesh.Trimesh:
         problem = _stl_problem(p)
         if problem:
             raise InputError(f"{unreadable}: {problem}.")
+    import trimesh  # here, not at import: a cached anatomy needs neither trimesh nor libigl (1.4 s)
+
     try:
         mesh = trimesh.load(p, force="mesh", process=True)
     except Exception as exc:  # trimesh raises many types on bad files
@@ -271,6 +274,8 @@ class BoneMesh:
     @property
     def trimesh(self) -> trimesh.Trimesh:
         """The refined mesh as a :class:`trimesh.Trimesh` (new object each call)."""
+        import trimesh
+
         return trimesh.Trimesh(self.refined_vertices, self.refined_faces, process=False)
 
     def region_mask(self, region: int) -> np.ndarray:
@@ -280,6 +285,8 @@ class BoneMesh:
     def winding_number(self, points: np.ndarray) -> np.ndarray:
         """Generalised winding number (n,) of points (n, 3) in the body frame, m."""
         q = finite_array("points", points, (None, 3))
+        import igl
+
         return np.asarray(igl.fast_winding_number(self.refined_vertices, self.refined_faces, q))
 
     def closest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -307,6 +314,8 @@ class BoneMesh:
     @cached_property
     def _aabb(self) -> "igl.AABB":
         # Built once per bone (~30 ms); makes each distance query ~1 ms.
+        import igl
+
         tree = igl.AABB()
         tree.init(self.refined_vertices, self.refined_faces)
         _TREE_OWNERS.add(self)

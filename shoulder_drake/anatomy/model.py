@@ -187,7 +187,10 @@ def load_anatomy(
     Returns
     -------
     Anatomy
-        Cached per argument set: repeated calls return the same object.
+        Cached per argument set: repeated calls return the same object.  A
+        new process reads the built anatomy back from the disk cache (keyed
+        by the files' content and paths, the options and the anatomy code;
+        ~10 ms instead of ~1.4 s); a damaged entry is rebuilt.
 
     Raises
     ------
@@ -218,7 +221,7 @@ def load_anatomy(
     key = (hashes, R.tobytes(), np.asarray(c_s).tobytes(), label, allow, bool(warp_scapula))
     if key in _CACHE:
         return _CACHE[key]
-    anatomy = _build(h_path, s_path, t_path, R, np.asarray(c_s, float), hashes, label, bool(warp_scapula))
+    anatomy = _cached_build(h_path, s_path, t_path, R, np.asarray(c_s, float), hashes, label, bool(warp_scapula))
     problems = anatomy.registration.problems
     if problems and not allow:
         raise RegistrationError(
@@ -233,6 +236,63 @@ def load_anatomy(
             anatomy, registration=dataclasses.replace(anatomy.registration, gate_skipped=True))
     _CACHE[key] = anatomy
     return anatomy
+
+
+#: Format of the built anatomies kept on disk (bump to ignore older entries).  Each entry's key also
+#: holds the anatomy package's own source, so code that builds differently never reads an old one.
+ANATOMY_CACHE_VERSION = 1
+
+
+def _source_digest() -> str:
+    h = hashlib.sha256()
+    for p in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(p.name.encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()
+
+
+def _cached_build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: np.ndarray,
+                  hashes: tuple[str, str, str], label: str, warp_scapula: bool) -> Anatomy:
+    """:func:`_build`, or the same anatomy read back from the disk cache (a new process skips the
+    meshes' loading, refinement, registration and snapping, and the trimesh and libigl imports)."""
+    from .. import _cache
+
+    key = _cache.content_key(ANATOMY_CACHE_VERSION, _source_digest(), str(h_path), str(s_path), str(t_path),
+                             R, c_s, hashes, label, warp_scapula)
+    rel = f"anatomy/{key}.pkl"
+    anatomy = _cache.load_pickle(rel, check=_check_cached(hashes, label))
+    if anatomy is not None:
+        return _lock(anatomy)
+    anatomy = _build(h_path, s_path, t_path, R, c_s, hashes, label, warp_scapula)
+    _cache.save_pickle(rel, anatomy)
+    return anatomy
+
+
+def _check_cached(hashes: tuple[str, str, str], label: str):
+    def check(obj) -> None:
+        if not isinstance(obj, Anatomy) or (obj.humerus.sha256, obj.scapula.sha256) != hashes[:2] \
+                or not obj.identifier.startswith(f"{label}@"):
+            raise ValueError("not the anatomy of this key")
+    return check
+
+
+def _lock(obj, _seen=None):
+    """Make every array in a read-back anatomy read-only again (pickling drops the flag)."""
+    seen = set() if _seen is None else _seen
+    if id(obj) in seen:
+        return obj
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        obj.setflags(write=False)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            _lock(getattr(obj, f.name), seen)
+    elif isinstance(obj, (tuple, list)):
+        for v in obj:
+            _lock(v, seen)
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            _lock(v, seen)
+    return obj
 
 
 def _scapula_warp(scapula: BoneMesh, glenoid: Glenoid, rows, length: float, head_radius: float):

@@ -263,6 +263,25 @@ def test_compiled_asfe_equals_the_numpy_reference(anatomy, sweep, k):
     assert np.allclose(fast.forces, ref.forces, rtol=0, atol=1e-9)
 
 
+def test_the_kernel_warm_up_compiles_the_version_a_solve_uses(anatomy, sweep, monkeypatch):
+    """The study loads the kernel early (in a process its workers inherit it from); a type that differs
+    from a real call's (read-only arrays are their own numba type) would compile a second version."""
+    import numba
+
+    from shoulder_drake.forces import _asfe_kernel as kernel
+
+    types, real = [], kernel.run_one
+
+    def record(*args):
+        types.append(tuple(numba.typeof(a) for a in args))
+        return real(*args)
+
+    monkeypatch.setattr(kernel, "run_one", record)
+    kernel.warm_up()
+    solve_asfe(ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose)), RatioCriterion())
+    assert len(types) > 1 and set(types) == {types[0]}
+
+
 def test_force_at_point_moment():
     load = force_at([0.0, 10.0, 0.0], [0.0, 0.0, -0.3])
     assert np.allclose(load.moment_J_Nm(sd.Pose()), np.cross([0, 0, -0.3], [0, 10.0, 0]))

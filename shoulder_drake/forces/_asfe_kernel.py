@@ -217,3 +217,22 @@ def run_one_checked(*args):
         _CHECKED = True
         return out
     return run_one(*args)
+
+
+def warm_up() -> None:
+    """Load the compiled kernel now (on an empty cache: compile it, ~7 s), e.g. while another process works.
+
+    A two-segment problem with nothing to balance, with argument types as
+    :func:`~shoulder_drake.forces.asfe._runs` passes them (default
+    :class:`~shoulder_drake.forces.ASFEParameters`), so the real calls find
+    the same compiled version.
+    """
+    from .._checks import readonly
+    from .asfe import ASFEParameters
+
+    p = ASFEParameters()
+    # The moment arms, Fmax and external moment come from a frozen ForceProblem: read-only arrays.
+    m, fmax, M_ext = readonly(np.eye(2, 3)), readonly(np.ones(2)), readonly(np.zeros(3))
+    run_one_checked(m, fmax, np.ones(2, np.bool_), np.ones(2), M_ext, np.zeros(2), 0.5,
+                    p.shrink, 1e-3, p.max_loops, p.stall_loops, p.stall_drop, p.redistribution_margin, p.role_band_m,
+                    p.threshold_ramp, p.redistribution_min_fraction)

@@ -378,6 +378,10 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
         timings["stability_table"] = time.perf_counter() - t0
         log.info("elevation: stability ratios at %d compressions in %.1f s", len(compressions),
                  timings["stability_table"])
+        if s.processes > 1 and "asfe" in s.methods:  # while the worker wraps; the forces' workers inherit it
+            from ..forces._asfe_kernel import warm_up
+
+            warm_up()
         sweep, timings["wrapping"] = wrapping.result()
     log.info("elevation: wrapped %d poses in %.1f s", len(s.poses), timings["wrapping"])
     problems = [ForceProblem.from_paths(anatomy, paths, s.load_at(pose), disable=s.disable, glenoid=socket)

@@ -54,7 +54,7 @@ from scipy.spatial import Delaunay
 from .frames import rot_y, rot_z
 from .glenoid import Glenoid
 from .._repr import summary_repr
-from ..errors import InputError
+from ..errors import InputError, ModelError
 from .._checks import readonly
 
 
@@ -111,8 +111,6 @@ class HeadCap:
         u = V / np.maximum(r, 1e-12)[:, None]
         on = (np.abs(r - radius_m) < 1e-3) & ((N * u).sum(1) > 0.9)
         if on.sum() < 8:
-            from ..errors import ModelError
-
             raise ModelError(f"the humeral head has only {int(on.sum())} vertices on its fitted sphere.")
         axis = u[on].mean(0)
         for _ in range(5):

@@ -193,9 +193,8 @@ def _forces_within_table(cp, s: _Setup, problems: list[ForceProblem], table: lis
     added and the forces solved again.  Returns (solutions by (method, pose
     index) -> (ForceSolution, seconds), the criterion, the largest compression).
     """
-    from ..contact.stability import stability_table
-
     from .._pool import map_jobs
+    from ..contact.stability import stability_table
 
     timings["forces"] = 0.0
     groups = _method_groups(s.methods, s.processes)

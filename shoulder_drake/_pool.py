@@ -71,6 +71,15 @@ def _forget(ex: ProcessPoolExecutor) -> None:
             getattr(cfp, "_threads_wakeups", {}).pop(thread, None)
 
 
+def _abandon(ex: ProcessPoolExecutor) -> None:
+    """Stop a pool after an exception or Ctrl-C: kill the workers first; the pool then fails what is
+    queued by itself.  (Cancelling the queued futures as well races with that in Python 3.11:
+    InvalidStateError.)"""
+    _terminate(ex)
+    ex.shutdown(wait=False)
+    _forget(ex)
+
+
 def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None, processes: int = 1,
              on_result: Callable[[int, R], None] | None = None) -> list[R]:
     """``[fn(state, job) for job in jobs]``, in order, on up to ``processes`` worker processes.
@@ -102,11 +111,7 @@ def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None,
             if on_result:
                 on_result(i, out[-1])
     except BaseException:
-        # Kill the workers first; the pool then fails what is queued by itself.  (Cancelling
-        # the queued futures as well races with that in Python 3.11: InvalidStateError.)
-        _terminate(ex)
-        ex.shutdown(wait=False)
-        _forget(ex)
+        _abandon(ex)
         raise
     ex.shutdown(wait=True)
     return out
@@ -145,9 +150,7 @@ def beside(fn: Callable[[Any, J], R], job: J, *, state: Any = None, processes: i
     try:
         yield ex.submit(_call, job)
     except BaseException:
-        _terminate(ex)
-        ex.shutdown(wait=False)
-        _forget(ex)
+        _abandon(ex)
         raise
     ex.shutdown(wait=True)
 

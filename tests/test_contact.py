@@ -237,6 +237,40 @@ def test_every_direction_has_a_ratio_at_low_compression(plant):
     assert np.all(r > 0.2) and np.all(r < 0.8), r
 
 
+class _RimSocket:
+    """An analytic stand-in for a contact plant: along d the shear resists C x s(delta), a parabola
+    peaking at 0.5 at 1.5 mm; the normal spring gives at most C x 0.9 from 2.3 mm on (the head is
+    over the rim: no seat), so the solve at 2.5 mm cannot converge."""
+
+    k = 1e6  # N/m
+
+    def __init__(self, C: float) -> None:
+        self.C, self.p = C, np.zeros(3)
+
+    def set_pose(self, R_JH, p_J) -> None:
+        self.p = np.asarray(p_J, float)
+
+    def contact(self):
+        delta, w, z = self.p  # frame: d = x, e = n x d = y, n = z
+        s = 0.5 - 0.2 * ((delta - 1.5e-3) / 1e-3) ** 2
+        normal = self.k * -z if delta < 2.3e-3 else min(self.k * -z, 0.9 * self.C)
+        return np.array([-s * self.C, -self.k * w, normal]), []
+
+
+def test_a_sweep_past_its_peak_ends_at_a_failed_solve_that_shows_the_fall(monkeypatch):
+    """No retries at 2.5 mm: the failed solve's force already says the ratio fell by more than 0.02."""
+    import shoulder_drake.contact.stability as S
+
+    calls = []
+    real = S.newton_broyden
+    monkeypatch.setattr(S, "newton_broyden", lambda *a, **k: calls.append(1) or real(*a, **k))
+    C = 100.0
+    frame = ([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])  # n, superior (= d at angle 0), anterior
+    ratio, at = displacement_ratio(_RimSocket(C), 0.0, C, frame=frame)
+    assert ratio == pytest.approx(0.5, abs=1e-9) and at == pytest.approx(1.5e-3)
+    assert len(calls) == 6  # deltas 0, 0.5, ..., 2.5 mm, one solve each
+
+
 def test_anterior_defects_lower_anterior_stability(anatomy, plant):
     intact = displacement_ratio(plant, np.pi / 2)[0]
     gap = displacement_ratio(build_plant(anatomy, ArticularParameters(labrum_gap_deg=(45, 135))), np.pi / 2)[0]

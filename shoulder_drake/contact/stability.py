@@ -147,6 +147,13 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
         if x_prev is not None:  # secant predictor along the path: saves Newton steps
             x = x + (x - x_prev)
         res = solve(delta, x, J)
+        past_peak = best > 0 and delta > best_delta + 5e-4
+        if not res.converged and past_peak and -(res.aux @ d) / C < best - 0.02:
+            # Past the peak and falling already: the sweep ends at this delta, so the retries below
+            # (which keep a failure from poisoning later deltas) have nothing to protect.  (They cost
+            # 118 queries at 1200 N superior; the default, no-labrum and -10 deg version tables are
+            # identical without them, 7-8 % fewer queries.)
+            break
         # A stale Broyden Jacobian or a predictor past a kink (the head
         # leaving the cartilage for the labrum) sends Newton astray, and one
         # failure used to poison every later delta (a ratio of 0 at 50 N
@@ -231,7 +238,7 @@ def stability_ratios(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSIO
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
-TABLE_VERSION = 5
+TABLE_VERSION = 6  # 6: a sweep past its peak ends at a failed solve whose force already shows the fall
 
 
 def _row_entry(cp: ContactPlant, c: float, method: str, angles: np.ndarray, fr) -> str:

@@ -226,14 +226,30 @@ def load_json(relative: str, check: Callable[[Any], None] | None = None) -> Any 
 
 
 _PICKLE_TAG = "shoulder_drake-pickle"
+#: What a cached pickle may name: this package's classes, numpy's arrays and dtypes, and plain builtins.
+_PICKLE_MODULES = ("shoulder_drake.", "numpy.")
+_PICKLE_BUILTINS = {("builtins", n) for n in ("tuple", "list", "dict", "set", "frozenset", "int", "float", "str",
+                                               "bytes", "bool", "complex", "slice", "range")} | {
+    ("copyreg", "_reconstructor"), ("builtins", "object"), ("types", "MappingProxyType"), ("_codecs", "encode")}
+
+
+class _OwnUnpickler(pickle.Unpickler):
+    """Refuses any global outside :data:`_PICKLE_MODULES` and :data:`_PICKLE_BUILTINS`: a planted entry
+    cannot run arbitrary code (numpy's own ``.npz`` loads here use ``allow_pickle=False`` for the same reason)."""
+
+    def find_class(self, module: str, name: str):
+        if module in ("numpy", "shoulder_drake") or module.startswith(_PICKLE_MODULES) \
+                or (module, name) in _PICKLE_BUILTINS:
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"global {module}.{name} is not allowed in a cache entry")
 
 
 def save_pickle(relative: str, obj: Any) -> Path:
     """Write one of this package's own objects (a built anatomy) as a checksummed pickle entry (atomic).
 
     The header line holds a tag, :data:`FORMAT` and the payload's SHA-256,
-    checked before anything is unpickled.  (The cache folder's owner already
-    trusts it with pickles: numba's kernel index is one.)
+    checked before anything is unpickled; loading then admits only this
+    package's classes, numpy's and plain builtins (:class:`_OwnUnpickler`).
     """
     payload = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     head = f"{_PICKLE_TAG} {FORMAT} {hashlib.sha256(payload).hexdigest()}\n".encode()
@@ -252,12 +268,11 @@ def load_pickle(relative: str, check: Callable[[Any], None] | None = None) -> An
             raise ValueError("unknown format")
         if hashlib.sha256(payload).hexdigest() != parts[2]:
             raise ValueError("checksum mismatch")
-        obj = pickle.loads(payload)
+        obj = _OwnUnpickler(io.BytesIO(payload)).load()
         if check is not None:
             check(obj)
         return obj
-    except (OSError, ValueError, UnicodeDecodeError, pickle.UnpicklingError, EOFError, AttributeError, ImportError,
-            TypeError, IndexError) as exc:
+    except Exception as exc:  # whatever a damaged or foreign entry raises: rebuilt, never trusted
         _damaged(path, exc)
         return None
 

@@ -6,7 +6,10 @@ names the argument, echoes the value received and says what is allowed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any
+
 import numpy as np
 
 from .errors import InputError
@@ -52,6 +55,31 @@ def readonly(a, dtype=float) -> np.ndarray:
     a = np.array(a, dtype=dtype)
     a.flags.writeable = False
     return a
+
+
+def lock_arrays(obj: Any, _seen: set | None = None) -> Any:
+    """Make every array reachable from ``obj`` read-only again and return ``obj``.
+
+    Pickling drops the flag, so frozen results that come back from a worker
+    process or the disk cache are walked: dataclass fields, tuples, lists and
+    dict values.
+    """
+    seen = set() if _seen is None else _seen
+    if id(obj) in seen:
+        return obj
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        obj.setflags(write=False)
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            lock_arrays(getattr(obj, f.name), seen)
+    elif isinstance(obj, (tuple, list)):
+        for v in obj:
+            lock_arrays(v, seen)
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            lock_arrays(v, seen)
+    return obj
 
 
 def positive_int(name: str, value: object) -> int:

@@ -127,20 +127,35 @@ class _Later:
     def result(self) -> Any:
         if not self._out:
             fn, state, job = self._call
-            self._out.append(fn(state, job))
-        return self._out[0]
+            try:
+                self._out.append((True, fn(state, job)))
+            except Exception as exc:  # like a Future: the same exception on every call, fn run once
+                self._out.append((False, exc))
+        ok, value = self._out[0]
+        if not ok:
+            raise value
+        return value
 
 
 @contextmanager
 def beside(fn: Callable[[Any, J], R], job: J, *, state: Any = None, processes: int = 2) -> Iterator[Any]:
     """Run ``fn(state, job)`` in one worker process while the ``with`` block goes on.
 
-    Yields an object whose ``result()`` waits for the value (and re-raises
-    the worker's exception).  ``state`` reaches the worker as in
-    :func:`map_jobs` (inherited under ``fork``); ``job`` and the result are
-    pickled.  With ``processes`` == 1 nothing starts: ``fn`` runs in this
-    process when ``result()`` is first called.  An exception or Ctrl-C in the
-    block terminates the worker; leaving the block waits for it.
+    Parameters
+    ----------
+    fn : picklable (module-level) callable ``(state, job) -> result``
+    job : picklable argument
+    state : shared read-only state, reaching the worker as in :func:`map_jobs` (inherited under ``fork``)
+    processes : int >= 1; 1 starts nothing: ``fn`` runs in this process when ``result()`` is first
+        called (once; an exception is raised again on every call)
+
+    Yields
+    ------
+    an object whose ``result()`` waits for the value and re-raises the worker's exception (the result is
+    pickled: arrays come back writable, see :func:`~shoulder_drake._checks.lock_arrays`)
+
+    An exception or Ctrl-C in the block terminates the worker; leaving the
+    block normally waits for it.
     """
     processes = positive_int("processes", processes)
     if processes == 1:

@@ -278,7 +278,6 @@ def test_arrays_are_read_only(anatomy):
         anatomy.scapula.refined_vertices[0, 0] = 1.0
 
 
-
 def _arrays(obj, path="a", seen=None):
     """Every numpy array reachable from obj (dataclass fields, attributes, tuples, dicts), by path."""
     seen = set() if seen is None else seen

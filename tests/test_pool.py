@@ -1,8 +1,10 @@
-"""The process helpers: a worker beside the caller (results, laziness on one process, failures)."""
+"""The process and cache helpers: a worker beside the caller (results, laziness on one process,
+failures); pickled cache entries (round trip, damage, foreign globals refused)."""
 
 from __future__ import annotations
 
 import os
+import pickle
 import time
 
 import pytest
@@ -56,3 +58,33 @@ def test_an_error_in_the_block_stops_the_worker_at_once():
 
 def test_map_jobs_keeps_the_order():
     assert [v for _, v in map_jobs(_pid_and, [1, 2, 3], state=10, processes=2)] == [11, 12, 13]
+
+
+class _Planted:
+    def __reduce__(self):  # what a planted entry would do on load: call an arbitrary global
+        return (print, ("planted code ran",))
+
+
+def test_pickled_cache_entries_round_trip_and_refuse_foreign_globals(tmp_path, monkeypatch, capsys, caplog):
+    import hashlib
+
+    import numpy as np
+
+    from shoulder_drake import _cache
+
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    value = {"a": np.arange(3.0), "t": (1, "x")}
+    _cache.save_pickle("p/ok.pkl", value)
+    back = _cache.load_pickle("p/ok.pkl")
+    assert np.array_equal(back["a"], value["a"]) and back["t"] == (1, "x")
+    # A well-formed entry (tag, format, checksum all right) that names a foreign global is refused unrun.
+    payload = pickle.dumps(_Planted())
+    head = f"{_cache._PICKLE_TAG} {_cache.FORMAT} {hashlib.sha256(payload).hexdigest()}\n".encode()
+    (tmp_path / "p" / "bad.pkl").write_bytes(head + payload)
+    with caplog.at_level("WARNING", logger="shoulder_drake"):
+        assert _cache.load_pickle("p/bad.pkl") is None
+    assert "planted code ran" not in capsys.readouterr().out
+    assert "builtins.print is not allowed" in caplog.text
+    # A damaged one (checksum) is refused too, and a missing one is simply absent.
+    (tmp_path / "p" / "ok.pkl").write_bytes((tmp_path / "p" / "ok.pkl").read_bytes()[:-3])
+    assert _cache.load_pickle("p/ok.pkl") is None and _cache.load_pickle("p/none.pkl") is None

@@ -43,6 +43,8 @@ def test_rows_balance_and_seat(anatomy, study):
     # The stages are timed one after another inside the total; the wrapping ran beside the first two.
     assert all(t[k] > 0 for k in stages if k != "stability_table") and sum(t[k] for k in stages) <= t["total"]
     assert 0 < t["wrapping"] <= t["total"] - t["forces"] - t["equilibrium"]
+    # The paths came back from the worker pickled: read-only again, as if wrapped in this process.
+    assert not any(p.points.flags.writeable for mp in study.paths for p in mp)
 
 
 def test_limits_are_the_contact_model_ratios_times_the_margin(study):

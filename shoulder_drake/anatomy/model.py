@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import finite_array, readonly
+from .._checks import finite_array, lock_arrays, readonly
 from .._log import get_logger
 from .._repr import summary_repr
 from ..errors import InputError, ModelError, RegistrationError
@@ -239,14 +239,27 @@ def load_anatomy(
 
 
 #: Format of the built anatomies kept on disk (bump to ignore older entries).  Each entry's key also
-#: holds the anatomy package's own source, so code that builds differently never reads an old one.
+#: holds the source of the code that builds it and the versions of the libraries it builds with, so
+#: a change to either never reads an old build.
 ANATOMY_CACHE_VERSION = 1
 
 
-def _source_digest() -> str:
-    h = hashlib.sha256()
-    for p in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(p.name.encode() + b"\0" + p.read_bytes())
+def _build_digest() -> str:
+    """The anatomy package's and ``_checks``'s source, the package, Python and library versions."""
+    import sys
+    from importlib import metadata
+
+    from .._version import __version__
+
+    here = Path(__file__).parent
+    h = hashlib.sha256(f"{__version__} {sys.version_info[:2]}".encode())
+    for p in sorted(here.glob("*.py")) + [here.parent / "_checks.py"]:
+        h.update(p.name.encode() + b"\0" + (p.read_bytes() if p.is_file() else b"(no source)"))
+    for dist in ("numpy", "scipy", "trimesh", "libigl"):
+        try:
+            h.update(f"{dist}={metadata.version(dist)}".encode())
+        except metadata.PackageNotFoundError:
+            h.update(f"{dist}=?".encode())
     return h.hexdigest()
 
 
@@ -256,12 +269,15 @@ def _cached_build(h_path: Path, s_path: Path, t_path: Path, R: np.ndarray, c_s: 
     meshes' loading, refinement, registration and snapping, and the trimesh and libigl imports)."""
     from .. import _cache
 
-    key = _cache.content_key(ANATOMY_CACHE_VERSION, _source_digest(), str(h_path), str(s_path), str(t_path),
+    key = _cache.content_key(ANATOMY_CACHE_VERSION, _build_digest(), str(h_path), str(s_path), str(t_path),
                              R, c_s, hashes, label, warp_scapula)
     rel = f"anatomy/{key}.pkl"
     anatomy = _cache.load_pickle(rel, check=_check_cached(hashes, label))
     if anatomy is not None:
-        return _lock(anatomy)
+        if any(m.id == "BICL" for m in anatomy.muscles) and not anatomy.sheaths:  # as the build warned
+            _log.warning("anatomy %s has no bicipital groove; the biceps long head is not held in one",
+                         anatomy.identifier)
+        return lock_arrays(anatomy)
     anatomy = _build(h_path, s_path, t_path, R, c_s, hashes, label, warp_scapula)
     _cache.save_pickle(rel, anatomy)
     return anatomy
@@ -273,26 +289,6 @@ def _check_cached(hashes: tuple[str, str, str], label: str):
                 or not obj.identifier.startswith(f"{label}@"):
             raise ValueError("not the anatomy of this key")
     return check
-
-
-def _lock(obj, _seen=None):
-    """Make every array in a read-back anatomy read-only again (pickling drops the flag)."""
-    seen = set() if _seen is None else _seen
-    if id(obj) in seen:
-        return obj
-    seen.add(id(obj))
-    if isinstance(obj, np.ndarray):
-        obj.setflags(write=False)
-    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        for f in dataclasses.fields(obj):
-            _lock(getattr(obj, f.name), seen)
-    elif isinstance(obj, (tuple, list)):
-        for v in obj:
-            _lock(v, seen)
-    elif isinstance(obj, dict):
-        for v in obj.values():
-            _lock(v, seen)
-    return obj
 
 
 def _scapula_warp(scapula: BoneMesh, glenoid: Glenoid, rows, length: float, head_radius: float):

@@ -32,7 +32,8 @@ Residual = Callable[[np.ndarray], "tuple[np.ndarray, Any]"]
 
 @dataclass(frozen=True, kw_only=True)
 class Backtrack:
-    """Halve the step until the residual norm falls (at most ``tries`` evaluations).
+    """Halve the step until the residual norm falls (at most ``tries`` trial steps, one more when a
+    refresh retried the full step; a refresh also costs its n difference evaluations).
 
     A trial step lam dx is accepted when |r(x + lam dx)| < |r(x)| or once lam
     has fallen below ``min_fraction`` (then the shortest trial is taken
@@ -47,7 +48,8 @@ class Backtrack:
     #: halvings and rank-one updates, where the fresh one usually steps straight to the seat.
     refresh: bool = False
     #: Stop (``why="stalled"``) after this many steps in a row on a fresh Jacobian that each lowered |r|
-    #: by less than ``stall_fraction`` (0: never): the iteration is stuck where no seat is near.
+    #: by less than ``stall_fraction`` (0: never): the iteration is stuck where no seat is near.  A step
+    #: shortened by the step limit does not count (the seat is far, not absent).
     stall_steps: int = 0
     stall_fraction: float = 0.01
 
@@ -66,8 +68,8 @@ class NewtonResult:
     converged : the convergence test held at ``x`` (with a finite residual)
     why : ``"converged"``, ``"max_iterations"``, ``"singular"`` (no step could
         be solved for), ``"non_finite"`` (the residual overflowed or became
-        NaN: the iteration stops there) or the reason the caller's ``stop``
-        rule returned
+        NaN: the iteration stops there), ``"stalled"`` (:attr:`Backtrack.stall_steps`)
+        or the reason the caller's ``stop`` rule returned
     """
 
     x: np.ndarray
@@ -109,7 +111,8 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
     converged : r -> bool, the caller's tolerance test (a non-finite r never passes)
     max_iterations : Newton steps at the most
     jacobian : (m, n) start Jacobian; None forms it by forward differences
-    fd_steps : (n,) forward-difference steps, in x's units (needed when ``jacobian`` is None)
+    fd_steps : (n,) forward-difference steps, in x's units (needed when ``jacobian`` is None or
+        ``backtrack.refresh`` is set)
     step_limits : a bound on |dx|, or ``(block, bound)`` pairs applied in turn to
         ``dx[block]`` (the whole step is scaled, so its direction is kept)
     linear : ``"solve"`` (square, LU) or ``"lstsq"`` (least squares)
@@ -166,13 +169,22 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
         J = fd_jacobian()
     stalled = 0
 
+    clipped = False  # the last step was shortened by the step limits
+
     def newton_step() -> np.ndarray | None:
+        nonlocal clipped
         if linear == "lstsq":
-            return _limit(-np.linalg.lstsq(J, r, rcond=None)[0], limits)
-        try:
-            return _limit(-np.linalg.solve(J, r), limits)
-        except np.linalg.LinAlgError:
-            return None if singular_step is None else _limit(singular_step(r), limits)
+            raw = -np.linalg.lstsq(J, r, rcond=None)[0]
+        else:
+            try:
+                raw = -np.linalg.solve(J, r)
+            except np.linalg.LinAlgError:
+                if singular_step is None:
+                    return None
+                raw = singular_step(r)
+        dx = _limit(raw, limits)
+        clipped = not np.array_equal(dx, raw)
+        return dx
 
     for it in range(max_iterations):
         if done(r):
@@ -186,7 +198,7 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
             s = dx
         else:
             lam = 1.0
-            for _ in range(backtrack.tries):
+            for _ in range(backtrack.tries + backtrack.refresh):
                 x_new = x + lam * dx
                 r_new, aux_new = evaluate(x_new)
                 if np.linalg.norm(r_new) < np.linalg.norm(r) or lam < backtrack.min_fraction:
@@ -200,7 +212,8 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
                 lam *= backtrack.shrink
             s = x_new - x  # the step actually taken (backtracked)
             if backtrack.stall_steps:
-                small = fresh and np.linalg.norm(r_new) > (1.0 - backtrack.stall_fraction) * np.linalg.norm(r)
+                small = fresh and not clipped and \
+                    np.linalg.norm(r_new) > (1.0 - backtrack.stall_fraction) * np.linalg.norm(r)
                 stalled = stalled + 1 if small else 0
         if not np.all(np.isfinite(r_new)):  # nothing to learn from: keep J finite, report where it broke
             x, r, aux = x_new, r_new, aux_new

@@ -202,7 +202,8 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
     p0, J0 : (3,) m and (3, 3) N/m, warm start (a previous solution and its ``jacobian``)
     max_iterations : Newton steps at the most
     max_translation_m : m, farther from the reference seat is ``dislocated``
-    fd_step_m : m, forward-difference step of the start Jacobian (when no ``J0``)
+    fd_step_m : m, forward-difference step of the start Jacobian (when no ``J0``) and of the
+        line search's fresh ones
     max_step_m : m, longest Newton step
     details : compute the contact area, pressures and centre of pressure (else NaN)
     rtol : converged when the unbalanced force is at most ``rtol`` x |F_applied| (or 0.01 N)

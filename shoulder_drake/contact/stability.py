@@ -148,11 +148,12 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
             x = x + (x - x_prev)
         res = solve(delta, x, J)
         past_peak = best > 0 and delta > best_delta + 5e-4
-        if not res.converged and past_peak and -(res.aux @ d) / C < best - 0.02:
-            # Past the peak and falling already: the sweep ends at this delta, so the retries below
-            # (which keep a failure from poisoning later deltas) have nothing to protect.  (They cost
-            # 118 queries at 1200 N superior; the default, no-labrum and -10 deg version tables are
-            # identical without them, 7-8 % fewer queries.)
+        if not res.converged and past_peak and -(res.aux @ d) / C < best - 0.02 \
+                and abs(res.aux @ n - C) <= 0.25 * C:
+            # Past the peak and falling already, with the head pressing near C (not lost): the sweep
+            # ends at this delta, so the retries below (which keep a failure from poisoning later
+            # deltas) have nothing to protect.  (They cost 118 queries at 1200 N superior; the default,
+            # no-labrum and -10 deg version tables are identical without them, 7-8 % fewer queries.)
             break
         # A stale Broyden Jacobian or a predictor past a kink (the head
         # leaving the cartilage for the labrum) sends Newton astray, and one

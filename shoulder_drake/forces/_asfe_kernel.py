@@ -227,12 +227,9 @@ def warm_up() -> None:
     :class:`~shoulder_drake.forces.ASFEParameters`), so the real calls find
     the same compiled version.
     """
-    from .._checks import readonly
     from .asfe import ASFEParameters
 
     p = ASFEParameters()
-    # The moment arms, Fmax and external moment come from a frozen ForceProblem: read-only arrays.
-    m, fmax, M_ext = readonly(np.eye(2, 3)), readonly(np.ones(2)), readonly(np.zeros(3))
-    run_one_checked(m, fmax, np.ones(2, np.bool_), np.ones(2), M_ext, np.zeros(2), 0.5,
+    run_one_checked(np.eye(2, 3), np.ones(2), np.ones(2, np.bool_), np.ones(2), np.zeros(3), np.zeros(2), 0.5,
                     p.shrink, 1e-3, p.max_loops, p.stall_loops, p.stall_drop, p.redistribution_margin, p.role_band_m,
                     p.threshold_ramp, p.redistribution_min_fraction)

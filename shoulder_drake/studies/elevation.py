@@ -24,7 +24,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .._checks import finite_array, finite_scalar, id_list, positive, positive_int
+from .._checks import finite_array, finite_scalar, id_list, lock_arrays, positive, positive_int
 from .._log import get_logger, progress
 from .._version import __version__
 from ..anatomy.articular import ArticularParameters
@@ -329,8 +329,8 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
         increasing compressions, N, used as given and clamped at the ends --
         ``(50.0,)`` gives the thesis's fixed limits measured at the cadaver
         protocol's 50 N
-    processes : worker processes for the wrapping and stability-ratio sweeps and the equilibria (>= 1; the
-        results do not depend on it)
+    processes : worker processes for the wrapping (beside the contact build), the stability-ratio sweeps,
+        the force methods and the equilibria (>= 1; the results do not depend on it)
     cache : reuse stability tables cached on disk (same anatomy, articular
         parameters and frame)
 
@@ -360,6 +360,10 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
     # it.  (A sweep of several blocks is shared out over the processes instead, after the build.)  Drake
     # is imported before the worker starts: Ctrl-C inside its import surfaces as an ImportError.
     import pydrake.multibody.plant  # noqa: F401
+
+    from .._log import follow_drake
+
+    follow_drake()  # importing pydrake resets its logger's level
     one_block = len(s.poses) <= WrapOptions().anchor_every
     job = (s.poses, 1 if one_block else s.processes)
     with beside(_wrap, job, state=anatomy, processes=s.processes if one_block else 1) as wrapping:
@@ -382,6 +386,7 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
 
             warm_up()
         sweep, timings["wrapping"] = wrapping.result()
+        sweep = lock_arrays(sweep)  # read-only again after the trip from the worker, as if wrapped here
     log.info("elevation: wrapped %d poses in %.1f s", len(s.poses), timings["wrapping"])
     problems = [ForceProblem.from_paths(anatomy, paths, s.load_at(pose), disable=s.disable, glenoid=socket)
                 for pose, paths in zip(s.poses, sweep)]

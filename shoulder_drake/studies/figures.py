@@ -245,7 +245,8 @@ def _write(study: ElevationStudy, out: Path, names: tuple[str, ...]) -> list[Pat
         ax.set_ylim(0, max(290.0, 1.1 * top))
         ax.set_xlabel("GH elevation (deg)")
         ax.set_ylabel(f"joint reaction (% body weight, {study.parameters.get('body_mass_kg', 0):g} kg)")
-        ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8, y=_TITLE_Y)
+        ax.set_title("Glenohumeral joint reaction (thesis Fig. 38). " + _coincide_note(study) + what_if, fontsize=8,
+                     y=_TITLE_Y)
         ax.legend(fontsize=8, loc="lower right")
         save(fig, "fig38_joint_reaction.png")
 

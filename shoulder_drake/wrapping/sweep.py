@@ -24,7 +24,7 @@ from typing import Iterable, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._checks import positive
+from .._checks import lock_arrays, positive
 from .._log import Bar, get_logger
 from .._pool import map_jobs
 from ..anatomy.frames import Pose
@@ -202,6 +202,7 @@ def wrap_many(anatomy: Anatomy, poses: Sequence[Pose], muscles: Iterable[str] | 
         else:
             results = map_jobs(_sweep_block, [(idx, b) for b in blocks], state=w, processes=processes,
                                on_result=lambda i, r: bar.advance(len(r)))
+            lock_arrays(results)  # pickled back from the workers: read-only again, as in this process
     finally:
         bar.close()
     flat = [mp_ for block in results for mp_ in block]

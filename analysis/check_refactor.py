@@ -32,7 +32,7 @@ REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
 REFERENCE_NOTE = ("issue 14 (session 9): the seat's line search retries a failing step on a fresh "
                   "finite-difference Jacobian before halving, and stops after two fresh steps that each gain < 1 % "
-                  "(907 -> 358 contact evaluations): forces and reactions unchanged, translations move "
+                  "(422 -> 340 contact evaluations): forces and reactions unchanged, translations move "
                   "<= 0.0007 mm, contact areas <= 0.14 mm2, peak pressures <= 0.002 MPa. "
                   "Issue 14 (session 8): the string solver compiled whole (REST_VERSION 4, rest routes re-solved): "
                   "one cell moved, ISP1 at 20 deg by 1e-4 N (the last printed digit); then the intermediate steps "

@@ -62,9 +62,9 @@ STATUSES = ("converged", "no_contact", "dislocated", "not_converged")
 _NAN3 = (float("nan"),) * 3
 
 #: The seat's line search: a fresh forward-difference Jacobian before any halving (a warm start's
-#: Broyden Jacobian from another load sent the main job's hardest seats through 50-90 contact
-#: evaluations of halvings; 2.5x fewer evaluations over its 54 seats, the seats within 1 um), and a
-#: stop after two fresh-Jacobian steps that each gain < 1 % (a head riding the rim: 210 -> 25).
+#: Broyden Jacobian from another load sent the hardest seats through runs of halvings; a fifth fewer
+#: evaluations over the main job's 54 seats, 422 -> 340, the seats within 1 um), and a stop after two
+#: fresh-Jacobian steps that each gain < 1 % (a head riding the rim, with no seat to find).
 _BACKTRACK = Backtrack(refresh=True, stall_steps=2)
 
 

@@ -295,9 +295,13 @@ def _arrays(obj, path="a", seen=None):
 
 
 def test_a_built_anatomy_is_read_back_from_the_disk_cache(monkeypatch, tmp_path, caplog):
+    import logging
+
     from shoulder_drake.anatomy import model
 
     monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    # The CLI's configure() (run in-process by other tests) stops the package logger propagating.
+    monkeypatch.setattr(logging.getLogger("shoulder_drake"), "propagate", True)
     monkeypatch.setattr(model, "_CACHE", {})
     built = model.load_anatomy()  # the cache folder is empty: built, and written
     entries = list((tmp_path / "anatomy").glob("*.pkl"))

@@ -72,7 +72,11 @@ def test_pickled_cache_entries_round_trip_and_refuse_foreign_globals(tmp_path, m
 
     from shoulder_drake import _cache
 
+    import logging
+
     monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    # The CLI's configure() (run in-process by other tests) stops the package logger propagating.
+    monkeypatch.setattr(logging.getLogger("shoulder_drake"), "propagate", True)
     value = {"a": np.arange(3.0), "t": (1, "x")}
     _cache.save_pickle("p/ok.pkl", value)
     back = _cache.load_pickle("p/ok.pkl")

@@ -226,20 +226,20 @@ def load_json(relative: str, check: Callable[[Any], None] | None = None) -> Any 
 
 
 _PICKLE_TAG = "shoulder_drake-pickle"
-#: What a cached pickle may name: this package's classes, numpy's arrays and dtypes, and plain builtins.
-_PICKLE_MODULES = ("shoulder_drake.", "numpy.")
+#: What a cached pickle may name: anything of these packages (this one's classes, numpy's arrays and
+#: dtypes), and these plain builtins.
+_PICKLE_PACKAGES = ("shoulder_drake", "numpy")
 _PICKLE_BUILTINS = {("builtins", n) for n in ("tuple", "list", "dict", "set", "frozenset", "int", "float", "str",
-                                               "bytes", "bool", "complex", "slice", "range")} | {
-    ("copyreg", "_reconstructor"), ("builtins", "object"), ("types", "MappingProxyType"), ("_codecs", "encode")}
+                                               "bytes", "bool", "complex", "slice", "range", "object")} | {
+    ("copyreg", "_reconstructor"), ("types", "MappingProxyType"), ("_codecs", "encode")}
 
 
 class _OwnUnpickler(pickle.Unpickler):
-    """Refuses any global outside :data:`_PICKLE_MODULES` and :data:`_PICKLE_BUILTINS`: a planted entry
+    """Refuses any global outside :data:`_PICKLE_PACKAGES` and :data:`_PICKLE_BUILTINS`: a planted entry
     cannot run arbitrary code (numpy's own ``.npz`` loads here use ``allow_pickle=False`` for the same reason)."""
 
     def find_class(self, module: str, name: str):
-        if module in ("numpy", "shoulder_drake") or module.startswith(_PICKLE_MODULES) \
-                or (module, name) in _PICKLE_BUILTINS:
+        if module.partition(".")[0] in _PICKLE_PACKAGES or (module, name) in _PICKLE_BUILTINS:
             return super().find_class(module, name)
         raise pickle.UnpicklingError(f"global {module}.{name} is not allowed in a cache entry")
 

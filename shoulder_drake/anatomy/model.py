@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -244,8 +245,10 @@ def load_anatomy(
 ANATOMY_CACHE_VERSION = 1
 
 
+@functools.lru_cache(maxsize=None)
 def _build_digest() -> str:
-    """The anatomy package's and ``_checks``'s source, the package, Python and library versions."""
+    """The anatomy package's and ``_checks``'s source, the package, Python and library versions (read once
+    per process: they do not change under a running program)."""
     import sys
     from importlib import metadata
 

@@ -214,6 +214,19 @@ def model_folder(model: ModelPackage) -> Path:
     return tmp
 
 
+def import_drake() -> None:
+    """Import pydrake and keep its logger following the package's (importing pydrake resets its level).
+
+    Callers that start worker processes import it first: Ctrl-C inside pydrake's import surfaces as an
+    ``ImportError``, not an interrupt.
+    """
+    import pydrake.multibody.plant  # noqa: F401
+
+    from .._log import follow_drake
+
+    follow_drake()
+
+
 def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
                 head_resolution_m: float = HEAD_RESOLUTION_M, time_step: float = 0.0,
                 dissipation_s_per_m: float = DISSIPATION_S_PER_M, polygons: bool = True) -> ContactPlant:
@@ -249,9 +262,7 @@ def build_plant(anatomy: Anatomy, params: ArticularParameters | None = None,
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel
     from pydrake.systems.framework import DiagramBuilder
 
-    from .._log import follow_drake
-
-    follow_drake()  # importing pydrake resets its logger's level
+    import_drake()
 
     head_resolution_m = positive("head_resolution_m", head_resolution_m)
     time_step = finite_scalar("time_step", time_step)

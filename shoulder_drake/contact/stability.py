@@ -142,14 +142,18 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     delta_ok = 0.0
     J = None
     best, best_delta, delta = 0.0, 0.0, 0.0
+
+    def falling(F: np.ndarray) -> bool:
+        # Past a peak: the head is riding over the rim.  (Not before one: a turned socket can push the
+        # head forwards at first, ratio < 0.)
+        return best > 0 and delta > best_delta + 5e-4 and -(F @ d) / C < best - 0.02
+
     while delta <= max_translation_m:
         x_last = x.copy()
         if x_prev is not None:  # secant predictor along the path: saves Newton steps
             x = x + (x - x_prev)
         res = solve(delta, x, J)
-        past_peak = best > 0 and delta > best_delta + 5e-4
-        if not res.converged and past_peak and -(res.aux @ d) / C < best - 0.02 \
-                and abs(res.aux @ n - C) <= 0.25 * C:
+        if not res.converged and falling(res.aux) and abs(res.aux @ n - C) <= 0.25 * C:
             # Past the peak and falling already, with the head pressing near C (not lost): the sweep
             # ends at this delta, so the retries below (which keep a failure from poisoning later
             # deltas) have nothing to protect.  (They cost 118 queries at 1200 N superior; the default,
@@ -179,9 +183,7 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
         ratio = -(F @ d) / C
         if res.converged and ratio > best:
             best, best_delta = ratio, delta
-        elif best > 0 and delta > best_delta + 5e-4 and ratio < best - 0.02:
-            # Past a peak: the head is riding over the rim.  (Not before one:
-            # a turned socket can push the head forwards at first, ratio < 0.)
+        elif falling(F):
             break
         delta += step_m
     return best, best_delta

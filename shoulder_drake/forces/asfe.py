@@ -255,6 +255,7 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
     # or not depending on whether it was pickled (a worker process), which would compile a second kernel.
     m = np.array(problem.moment_arms_m, dtype=float)
     fmax = np.array(problem.fmax_N, dtype=float)
+    M_ext, F0_k = np.array(problem.external_moment_Nm, float), np.array(F0, float)
     able = problem.enabled & (fmax > 0)
     R = problem.pcsa_m2 / problem.pcsa_m2.max()
     tol = _tolerance(problem, F0, p)
@@ -266,10 +267,9 @@ def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFE
 
             F, code, n = _run_numpy(problem, float(th), np.asarray(F0, float), p)
         else:
-            F, code, n = run_one(m, fmax, able, R, np.array(problem.external_moment_Nm, float),
-                                 np.array(F0, float), float(th), p.shrink, tol, p.max_loops, p.stall_loops,
-                                 p.stall_drop, p.redistribution_margin, p.role_band_m, p.threshold_ramp,
-                                 p.redistribution_min_fraction)
+            F, code, n = run_one(m, fmax, able, R, M_ext, F0_k, float(th), p.shrink, tol, p.max_loops,
+                                 p.stall_loops, p.stall_drop, p.redistribution_margin, p.role_band_m,
+                                 p.threshold_ramp, p.redistribution_min_fraction)
         left = 0.0
         if code == 0:
             st, why = "converged", f"|V| <= tolerance {tol:.3g} N m"

@@ -346,7 +346,7 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
         are shared out over two processes.
     """
     from .._pool import beside
-    from ..contact.plant import build_plant
+    from ..contact.plant import build_plant, import_drake
     from ..contact.stability import stability_table
     from ..wrapping import WrapOptions
 
@@ -358,12 +358,8 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
     t_all = t0 = time.perf_counter()
     # The paths need nothing of the contact model: on two processes a worker wraps while this one builds
     # it.  (A sweep of several blocks is shared out over the processes instead, after the build.)  Drake
-    # is imported before the worker starts: Ctrl-C inside its import surfaces as an ImportError.
-    import pydrake.multibody.plant  # noqa: F401
-
-    from .._log import follow_drake
-
-    follow_drake()  # importing pydrake resets its logger's level
+    # is imported before the worker starts (see import_drake).
+    import_drake()
     one_block = len(s.poses) <= WrapOptions().anchor_every
     job = (s.poses, 1 if one_block else s.processes)
     with beside(_wrap, job, state=anatomy, processes=s.processes if one_block else 1) as wrapping:

@@ -20,9 +20,11 @@ def _fail(state, job):
     raise ValueError(f"bad job {job}")
 
 
-def _sleep(state, job):
-    time.sleep(job)
-    return job
+def _sleep_here(state, job):
+    """Say which process runs the job (a file), then sleep far longer than any test waits."""
+    path = job
+    path.write_text(str(os.getpid()))
+    time.sleep(600.0)
 
 
 def test_beside_runs_in_another_process_and_returns_the_value():
@@ -49,11 +51,27 @@ def test_beside_reraises_the_workers_exception():
         fut.result()
 
 
-def test_an_error_in_the_block_stops_the_worker_at_once():
-    t0 = time.perf_counter()
-    with pytest.raises(RuntimeError, match="caller failed"), beside(_sleep, 60.0, processes=2):
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "zombie" not in fh.read()
+    except FileNotFoundError:
+        return False
+
+
+def test_an_error_in_the_block_stops_the_worker(tmp_path):
+    """The worker is killed, not waited for: its 600 s job cannot have ended by itself."""
+    if not os.path.isdir("/proc"):
+        pytest.skip("needs /proc to see the worker")
+    started = tmp_path / "pid"
+    with pytest.raises(RuntimeError, match="caller failed"), beside(_sleep_here, started, processes=2):
+        for _ in range(600):  # until the job runs (a bound, not a measurement)
+            if started.exists() and started.read_text():
+                break
+            time.sleep(0.1)
         raise RuntimeError("caller failed")
-    assert time.perf_counter() - t0 < 10  # the 60 s job was terminated, not waited for
+    pid = int(started.read_text())
+    assert pid != os.getpid() and not _alive(pid)
 
 
 def test_map_jobs_keeps_the_order():

@@ -15,10 +15,10 @@ in rotation, + internal).  Wrong sign: every study agrees on the sign with
 |value| >= 5 mm and the model has the other.  Also the thesis's statement
 that the biceps long head (BICL) abducts in the scapular plane at 0-60 deg.
 
-``--joint`` checks the one-joint model instead of the default: the warped
-scapula (``load_anatomy(warp_scapula=True)``), the articular obstacles and the
-sheaths (``WrapOptions(articular=ArticularParameters(), sheaths=True)``),
-written by default to ``analysis/figures/moment_arm_bands_joint``.
+The default model is the one joint: the warped scapula, the articular
+obstacles and the sheaths.  ``--bare`` checks the model before issue 12
+instead (``load_anatomy(warp_scapula=False)``, ``WrapOptions(articular=None,
+sheaths=False)``), written by default to ``analysis/figures/moment_arm_bands_bare``.
 
 Writes into ``--out`` (default ``analysis/figures/moment_arm_bands``):
 ``moment_arm_bands_<muscle>.png`` (one per muscle, both planes where T8 has
@@ -173,14 +173,15 @@ def main(argv=None) -> int:
     ap.add_argument("--step-deg", type=float, default=5.0, metavar="DEG",
                     help="sampling of the model curves in the figures (default 5)")
     ap.add_argument("--processes", type=int, default=1, help="worker processes of the sweeps")
-    ap.add_argument("--joint", action="store_true",
-                    help="the one-joint model: warped scapula, articular obstacles, sheaths (opt-in, issue 12)")
+    ap.add_argument("--bare", action="store_true",
+                    help="the model before issue 12, for comparison: rigidly registered scapula, bare bone meshes, "
+                         "no sheaths")
     args = ap.parse_args(argv)
-    if args.joint and args.out == Path("analysis/figures/moment_arm_bands"):
-        args.out = Path("analysis/figures/moment_arm_bands_joint")
+    if args.bare and args.out == Path("analysis/figures/moment_arm_bands"):
+        args.out = Path("analysis/figures/moment_arm_bands_bare")
     args.out.mkdir(parents=True, exist_ok=True)
-    anatomy = sd.load_anatomy(warp_scapula=args.joint)
-    options = sd.WrapOptions(articular=sd.ArticularParameters(), sheaths=True) if args.joint else None
+    anatomy = sd.load_anatomy(warp_scapula=not args.bare)
+    options = sd.WrapOptions(articular=None, sheaths=False) if args.bare else None
     check = moment_arm_bands(anatomy, options, processes=args.processes, step_rad=math.radians(args.step_deg))
     with open(args.out / "moment_arm_bands.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(ROW_COLUMNS))
@@ -192,8 +193,9 @@ def main(argv=None) -> int:
                "t8_sources": sorted({r.source for r in read_t8()}),
                "digitised_from": "Hik & Ackland 2019, J Anat (re-plots of the primaries, 15 deg steps, about +-1 mm)",
                "curve_step_deg": args.step_deg, "version": sd.__version__,
-               "model": ("one joint: load_anatomy(warp_scapula=True), WrapOptions(articular=ArticularParameters(), "
-                         "sheaths=True)") if args.joint else "default", **check.summary()}
+               "model": ("bare: load_anatomy(warp_scapula=False), WrapOptions(articular=None, sheaths=False)"
+                         if args.bare else "default: the one joint (warped scapula, articular obstacles, sheaths)"),
+               **check.summary()}
     (args.out / "moment_arm_bands_summary.json").write_text(dumps(summary) + "\n")
     _figures(check, args.out)
     print("\n".join(summary_lines(check)))

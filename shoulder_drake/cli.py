@@ -58,17 +58,27 @@ def cmd_paths(args: argparse.Namespace) -> int:
     return 0
 
 
+def _articular_of(args: argparse.Namespace):
+    """The command's articular parameters (its --no-labrum / --glenoid-version-deg, if it has them): the
+    contact model and the wrapping use the same."""
+    from .anatomy.articular import ArticularParameters
+
+    if hasattr(args, "glenoid_version_deg"):
+        return _articular(args)
+    return ArticularParameters(labrum=not getattr(args, "no_labrum", False))
+
+
 def _forces_for(args, a, pose):
     """(ForceSolution, Load, MusclePaths) at the pose: solved with --method, or given by --forces-json."""
     from .forces import ForceProblem, given_solution, read_forces_json, solve_forces
-    from .wrapping import wrap
+    from .wrapping import WrapOptions, wrap
 
     forces_json = getattr(args, "forces_json", None)
     if forces_json and args.disable:
         raise InputError("--disable cannot be combined with --forces-json: the forces are given as they are "
                          "(leave the disabled segments out of the file instead).")
     load = _load_from_args(args, pose)
-    paths = wrap(a, pose)
+    paths = wrap(a, pose, options=WrapOptions(articular=_articular_of(args)))
     problem = ForceProblem.from_paths(a, paths, load, disable=args.disable)
     if forces_json:
         return given_solution(problem, read_forces_json(forces_json, problem.ids)), load, paths
@@ -90,7 +100,6 @@ def cmd_forces(args: argparse.Namespace) -> int:
 
 
 def cmd_equilibrium(args: argparse.Namespace) -> int:
-    from .anatomy.articular import ArticularParameters
     from .contact.equilibrium import MuscleMomentModel, solve_equilibrium, solve_equilibrium_free
     from .contact.plant import build_plant
     from .report import print_equilibrium
@@ -100,7 +109,7 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
     a = _anatomy(args)
     pose = _pose(args)
     sol, load, paths = _forces_for(args, a, pose)
-    cp = build_plant(a, ArticularParameters(labrum=not args.no_labrum))
+    cp = build_plant(a, _articular_of(args))
     if args.free_rotations:
         eq = solve_equilibrium_free(cp, pose.R_JH, MuscleMomentModel.from_solution(paths, sol, load, pose))
     else:

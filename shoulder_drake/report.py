@@ -36,7 +36,17 @@ def print_anatomy(rep: dict) -> None:
         print(f"{m['id']:6} {m['group']:12} {m['pcsa_m2'] * 1e6:8.0f} {m['fmax_N']:7.0f}  {ins} "
               f"{m['insertion_body']:8} {org} {m['origin_body']:9} {m['snap_distance_m'] * 1e3:7.2f}")
     print()
-    print("registration residuals (table point to bone surface, before snapping):")
+    warped = reg.get("scapula_warp_max_m", 0.0) > 0
+    if warped:
+        print(f"scapula warped onto the table's origins and the articular glenoid: largest displacement "
+              f"{reg['scapula_warp_max_m'] * 1e3:.1f} mm, smallest Jacobian {reg['scapula_warp_min_jacobian']:.2f}")
+    snaps = rep.get("snaps_over_3mm", [])
+    print(f"snaps over 3 mm: {len(snaps) or 'none'}")
+    for n in snaps:
+        print(f"  {n['id']:6} {n['attachment']:9} {n['distance_m'] * 1e3:5.2f} mm: {n['note']}")
+    print()
+    print("registration residuals (table point to bone surface, rigid fit" + (", before the warp" if warped else "")
+          + "):")
     for r in reg["points"]:
         print(f"  {r['id']:6} {r['kind']:9} {r['body']:8} {r['distance_m'] * 1e3:6.2f} mm")
 

@@ -70,8 +70,12 @@ def test_attachments_land_on_the_right_landmarks(anatomy):
     sc = anatomy.scapula
     region = {m.id: int(sc.face_region[sc.closest(m.p_J_origin[None])[2][0]])
               for m in anatomy.muscles if m.origin_body == "scapula"}
-    for mid in ("DEL2", "DEL3", "DEL4"):
+    for mid in ("DEL2", "DEL3"):
         assert region[mid] == REGION_ACROMION, mid
+    # DEL4 at the acromial angle, where the acromion meets the spine (the warped bone's region boundary).
+    V, F = sc.refined_vertices, sc.refined_faces
+    acromion = V[F[sc.face_region == REGION_ACROMION]].mean(1)
+    assert np.linalg.norm(acromion - anatomy.muscle("DEL4").p_J_origin, axis=1).min() < 1e-3
     for mid in ("COR", "BICS"):
         assert region[mid] == REGION_CORACOID, mid
     for mid in ("SSP1", "SSP2", "ISP1", "ISP2", "ISP3", "SSC1", "SSC2", "SSC3", "TMAJ", "BICL", "TRI"):
@@ -103,7 +107,9 @@ def test_glenoid_frame(anatomy):
     assert np.allclose((g.rim_outline_m - g.bone_center_m) @ g.normal, 0.0, atol=1e-12)
     uv = g.outline_2d()
     assert uv[:, 0].min() < -0.01 < 0.01 < uv[:, 0].max()
-    assert 0.025 < g.mesh_offset_m < 0.04  # the bony glenoid of this mesh, ~30 mm away
+    # The default scapula is warped so its bony glenoid lies at the cartilage-bone interface (the rigidly
+    # registered mesh's was ~30 mm away: test_joint_geometry).
+    assert g.mesh_offset_m == pytest.approx(anatomy.head_radius_m + g.clearance_m, abs=1e-3)
 
 
 def test_excluded_regions_are_outside_for_wrapping(anatomy):
@@ -242,7 +248,7 @@ def test_subject_specific_meshes_in_other_axes_give_the_same_model(tmp_path, ana
     # New mesh coordinates p' = Q p + t, so J axes: R_J_OPENSIM Q^T; joint centre moves too.
     # The humerus mesh origin moved by t, which the head-sphere fit finds on its own.
     a2 = sd.load_anatomy(paths["humerus"], paths["scapula"], R_J_mesh=R_J_OPENSIM @ Q.T,
-                         scapula_joint_center=Q @ DEFAULT_SCAPULA_JOINT_CENTER + t)
+                         scapula_joint_center=Q @ DEFAULT_SCAPULA_JOINT_CENTER + t, warp_scapula=True)
     assert a2.identifier.startswith("custom@")
     assert a2.registration.humerus_rms_m == pytest.approx(anatomy.registration.humerus_rms_m, abs=2e-5)
     assert a2.registration.scapula_rms_m == pytest.approx(anatomy.registration.scapula_rms_m, abs=2e-5)
@@ -336,7 +342,7 @@ def test_built_anatomy_arrays_are_all_read_only(anatomy):
 def test_default_registration_passes_the_gate(anatomy):
     reg = anatomy.registration
     assert reg.problems == () and reg.gate_skipped is False
-    assert anatomy.identifier == "default@e507963c038a"
+    assert anatomy.identifier == "default@935301ed5bac"
 
 
 def test_misplaced_point_raises_registration_error_naming_it(tmp_path):

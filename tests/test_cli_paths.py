@@ -54,7 +54,7 @@ def test_thorax_frame_torque_is_rotated_by_the_rhythm(capsys):
 
 
 def test_equilibrium_free_rotations(capsys):
-    assert main(["equilibrium", "--elevation-deg", "30", "--method", "sum-stress2", "--stability", "ratio",
+    assert main(["equilibrium", "--elevation-deg", "30", "--method", "asfe", "--stability", "ratio",
                  "--free-rotations", "--json", "--quiet"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["status"] == "converged" and len(d["rotation_deg"]) == 3

@@ -89,11 +89,11 @@ def test_field_sampling_unites_bone_and_solids(anatomy):
 def test_sheath_holds_inside_opens_as_a_funnel_and_lets_go():
     sh = Sheath(name="t", body="humerus", segments=("X",), centre_line=np.array([[0, 0, 0], [0, 0, -0.04]]),
                 radius_m=2.5e-3, funnel_slope=0.5, funnel_length_m=6e-3)
-    pts = np.array([[0, 0, -0.02], [0.002, 0, -0.02], [0.004, 0, -0.02], [0.004, 0, 0.002], [0.03, 0, 0.0059],
+    pts = np.array([[0, 0, -0.02], [0.002, 0, -0.02], [0.004, 0, -0.02], [0.003, 0, 0.002], [0.008, 0, 0.0059],
                     [0.0, 0, 0.0061]])
     phi, g = sh.evaluate(pts)
     assert phi[0] == pytest.approx(2.5e-3) and phi[1] == pytest.approx(0.5e-3) and phi[2] < 0
-    # 2 mm beyond the end: r = 2.5 + 0.5 * 2 / (1 - 2 / 6) = 4 mm.
+    # 2 mm beyond the end: r = 2.5 + 0.5 * 2^2 / (6 - 2) = 3 mm.
     assert phi[3] == pytest.approx(0.0, abs=1e-12)
     assert phi[4] > 0  # near the funnel's end its radius has grown without bound
     assert phi[5] == 1.0 and np.all(g[5] == 0)  # beyond it the sheath holds nothing
@@ -105,6 +105,29 @@ def test_sheath_holds_inside_opens_as_a_funnel_and_lets_go():
         e[k] = h
         fd = (sh.evaluate(pts[:4] + e)[0] - sh.evaluate(pts[:4] - e)[0]) / (2 * h)
         assert np.allclose(fd, g[:4, k], atol=1e-5)
+
+
+def test_sheath_mouth_is_smooth_and_the_funnel_reaches_only_near_it():
+    """The funnel leaves the tube with zero slope (no rim edge for a string to catch on), and beyond an end
+    it holds nothing farther than FUNNEL_REACH funnel lengths from the mouth (its wall is nearly the end's
+    plane far out: a string curving back towards that plane was held 50 mm from the tunnel)."""
+    from shoulder_drake.anatomy.sheaths import FUNNEL_REACH
+
+    L = 6e-3
+    sh = Sheath(name="t", body="humerus", segments=("X",), centre_line=np.array([[0, 0, 0], [0, 0, -0.04]]),
+                radius_m=2.5e-3, funnel_slope=0.5, funnel_length_m=L)
+    o = np.array([1e-7, 1e-4, 1e-3])
+    phi, g = sh.evaluate(np.column_stack([np.full(3, 2.5e-3), np.zeros(3), o]))
+    r = 2.5e-3 + 0.5 * o ** 2 / (L - o)
+    assert np.allclose(phi, r - np.hypot(2.5e-3, 0.0), atol=1e-15)
+    assert abs(g[0, 2]) < 1e-4 and g[2, 2] > 0.1  # the wall's axial slope grows from zero
+    far = FUNNEL_REACH * L
+    inside_reach = np.array([[0.9 * far, 0, 0.9 * L], [0.0, 0.9 * far, 0.5e-3]])
+    beyond_reach = np.array([[1.01 * far, 0, 0.5 * L], [0.05, 0.0, 0.9 * L]])
+    assert np.all(sh.evaluate(inside_reach)[0] < 1.0)  # still held (inside or outside the horn)
+    assert np.all(sh.evaluate(beyond_reach)[0] == 1.0)
+    # Alongside the tube (not beyond an end) it holds at any distance: the tendon must pass through it.
+    assert sh.evaluate(np.array([[0.05, 0.0, -0.02]]))[0][0] < -0.04
 
 
 def test_a_bent_sheath_is_the_union_of_its_pieces():
@@ -142,9 +165,9 @@ def test_bicipital_groove_is_found_on_the_anterior_proximal_humerus(anatomy):
 
 
 def test_scapula_warp_carries_the_table_origins_and_keeps_the_socket():
-    a = sd.load_anatomy(warp_scapula=True)
-    b = sd.load_anatomy()
-    assert a.identifier != b.identifier
+    a = sd.load_anatomy()  # the default: warped (the packaged scapula with the packaged table)
+    b = sd.load_anatomy(warp_scapula=False)
+    assert a.identifier != b.identifier and a is sd.load_anatomy(warp_scapula=True)
     for m in a.muscles:
         if m.origin_body == "scapula":
             assert m.origin_snap_m < 2e-3, (m.id, m.origin_snap_m)
@@ -196,7 +219,7 @@ def test_insertions_buried_in_the_head_cap_get_a_clearance_ball(anatomy):
     depth = anatomy.head_cap.signed_distance(w.A_H)
     assert buried == [mid for mid, d in zip(w.ids, depth) if d < 0] and buried
     assert -depth.min() < INSERTION_CLEARANCE_M
-    assert np.isnan(Wrapper(anatomy).insertion_holes).all()
+    assert np.isnan(Wrapper(anatomy, sd.WrapOptions(articular=None)).insertion_holes).all()
     paths = sd.wrap(anatomy, sd.Pose.from_degrees(0, 30, 0), buried, sd.WrapOptions(articular=ArticularParameters()))
     for p in paths:
         assert p.converged, p.id

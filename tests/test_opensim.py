@@ -33,15 +33,18 @@ def _transform(R, p):
 
 
 @pytest.fixture(scope="module")
-def test_model(tmp_path_factory, anatomy):
+def test_model(tmp_path_factory):
     """Two bodies (scapula welded, humerus on a ball joint), three path actuators, meshes on disk.
 
     The bones are the packaged meshes; the scapula's is stored in mm with ``scale_factors``
     0.001, on an offset frame that is turned and shifted, and the joint's parent frame is
-    turned too, so every frame on the way counts.  The attachments are the default
-    anatomy's, carried into the bodies' frames (so they lie on the bones).
+    turned too, so every frame on the way counts.  The attachments are those of the default
+    anatomy's rigid fit (the packaged scapula unwarped, as the model's bone is), carried into
+    the bodies' frames (so they lie on the bones).
     """
     import trimesh
+
+    anatomy = sd.load_anatomy(warp_scapula=False)
 
     from shoulder_drake.anatomy.model import default_mesh_path
     from shoulder_drake.anatomy.registration import DEFAULT_SCAPULA_JOINT_CENTER, R_J_OPENSIM

@@ -37,7 +37,7 @@ def _evaluators(bodies, tunnels):
             return phi, g @ t.R.T
         return f
 
-    return [field(b) for b in bodies], [(tube(t), t.members) for t in tunnels]
+    return [field(b) for b in bodies], [(tube(t), t.members, t.sheath.radius_m) for t in tunnels]
 
 
 def _lengths(chain, A, B, nodes):

@@ -92,7 +92,7 @@ def test_rows_balance_the_load(sweep, serial, anatomy):
     cases = {c.case_id: c for c in sweep.cases()}
     for r in solved:
         c = cases[r.case_id]
-        prob = ForceProblem.from_paths(anatomy, _paths(c.anatomy, c.pose), c.load.load_at(c.pose),
+        prob = ForceProblem.from_paths(anatomy, _paths(c.anatomy, c.pose, c.what_if.articular), c.load.load_at(c.pose),
                                        disable=c.what_if.disable)
         F = np.array([getattr(r, f"force_{i}_N") for i in anatomy.muscle_ids])
         assert np.linalg.norm(prob.residual(F)) <= 1e-3 * np.linalg.norm(prob.external_moment_Nm) + 1e-6
@@ -190,7 +190,7 @@ def test_stability_map_brackets_the_capacity(anatomy):
     df = m.frame
     assert len(df) == 6 and set(df.status) <= {"bracketed", "above_max", "unstable_unloaded"}
     spec = AnatomySpec()
-    ctx, paths = _contact(spec, sd.ArticularParameters()), _paths(spec, pose)
+    ctx, paths = _contact(spec, sd.ArticularParameters()), _paths(spec, pose, sd.ArticularParameters())
     for r in df[df.status == "bracketed"].itertuples():
         u = (r.direction_T_x, r.direction_T_y, r.direction_T_z)
         wi = w[0] if r.what_if == "intact" else w[1]

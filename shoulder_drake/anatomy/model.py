@@ -107,6 +107,8 @@ class Anatomy:
         from .._json import jsonable
         from .._version import __version__
 
+        from .snaps import large_snaps
+
         reg, g = self.registration, self.glenoid
         return jsonable({
             "version": __version__,
@@ -117,7 +119,8 @@ class Anatomy:
             "registration": {
                 "humerus_rms_m": reg.humerus_rms_m, "scapula_rms_m": reg.scapula_rms_m, "scale": reg.scale,
                 "humerus_axis_tilt_rad": reg.humerus_axis_tilt_rad, "problems": list(reg.problems),
-                "gate_skipped": reg.gate_skipped,
+                "gate_skipped": reg.gate_skipped, "scapula_warp_max_m": reg.scapula_warp_max_m,
+                "scapula_warp_min_jacobian": reg.scapula_warp_min_jacobian,
                 "points": [{"id": r.id, "kind": r.kind, "body": r.body, "distance_m": r.distance_m}
                            for r in reg.residuals],
             },
@@ -136,6 +139,7 @@ class Anatomy:
                  "insertion_snap_m": m.insertion_snap_m, "initial_direction": m.initial_direction}
                 for m in self.muscles
             ],
+            "snaps_over_3mm": [dataclasses.asdict(n) for n in large_snaps(self)],
         })
 
 
@@ -156,7 +160,7 @@ def load_anatomy(
     scapula_joint_center: np.ndarray | None = None,
     name: str | None = None,
     allow_poor_registration: bool = False,
-    warp_scapula: bool = False,
+    warp_scapula: bool | None = None,
 ) -> Anatomy:
     """Load the default anatomy or a subject-specific one.
 
@@ -184,6 +188,13 @@ def load_anatomy(
         :data:`~.registration.SCAPULA_RMS_LIMIT_M`).  The result records it
         in ``registration.gate_skipped``; the problems found stay in
         ``registration.problems`` and are logged as a warning.
+    warp_scapula : bool, optional
+        Warp the scapula mesh smoothly onto the muscle table's origins and
+        the articular glenoid position (:mod:`.warp`), so snapping keeps every
+        origin where the table puts it.  Default: on for the packaged scapula
+        with the packaged table (the MoBL-ARMS bone is not the thesis's: the
+        rigid fit leaves origins up to 12 mm off it), off for a scapula mesh
+        or a muscle table of your own, whose bone keeps its shape.
 
     Returns
     -------
@@ -204,6 +215,9 @@ def load_anatomy(
     if not isinstance(allow_poor_registration, (bool, np.bool_)):
         raise InputError(f"allow_poor_registration must be True or False, given {allow_poor_registration!r}.")
     allow = bool(allow_poor_registration)
+    if warp_scapula is not None and not isinstance(warp_scapula, (bool, np.bool_)):
+        raise InputError(f"warp_scapula must be True, False or None (automatic), given {warp_scapula!r}.")
+    warp_scapula = (scapula_mesh is None and muscle_table is None) if warp_scapula is None else bool(warp_scapula)
     h_path = Path(humerus_mesh) if humerus_mesh is not None else default_mesh_path("humerus")
     s_path = Path(scapula_mesh) if scapula_mesh is not None else default_mesh_path("scapula")
     t_path = Path(muscle_table) if muscle_table is not None else default_muscle_table_path()

@@ -46,6 +46,11 @@ GROOVE_TUNNEL_RADIUS_M = 2.5e-3
 #: Arc of the biceps pulley over the head, rad: beyond the groove's top the tunnel follows the head
 #: (at its radius plus the tendon's) along the great circle that continues the groove, this far.
 PULLEY_ARC_RAD = float(np.radians(30.0))
+#: Beyond an end the funnel also lets go of points farther than this many ``funnel_length_m`` from the
+#: mouth's centre: its wall (``r`` growing without bound towards ``funnel_length_m``) is nearly the end's
+#: plane far from the axis, and a string curving back towards that plane (BICL round the head, near its
+#: origin) was held by it 50 mm from the tunnel.
+FUNNEL_REACH = 2.0
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -57,12 +62,16 @@ class Sheath:
     centre_line : (n, 3), n >= 2, the tunnel's centre line as a polyline from its top to its bottom
         (straight for a groove, bent where a pulley turns the tendon)
     radius_m : tunnel radius
-    funnel_slope : beyond each end the tunnel opens as a funnel whose radius grows at this rate per unit
-        length along the end's axis at the mouth
-    funnel_length_m : the funnel's radius becomes infinite this far beyond each end, m, so the sheath
-        lets the tendon go continuously (``r = R + slope * o / (1 - o / funnel_length_m)`` at a distance
-        ``o`` beyond the end); further out it holds nothing.  A cone without an end would hold the
-        tendon far from the sheath, e.g. BICL across the whole humeral head.
+    funnel_slope : beyond each end the tunnel opens as a funnel, ``r = R + slope * o^2 / (funnel_length_m - o)``
+        at a distance ``o`` beyond the end: it leaves the tube with zero slope (a mouth without a rim
+        edge, which a string bending out of the tunnel caught on and cycled) and opens at ``slope`` times
+        ``o (2 L - o) / (L - o)^2``
+    funnel_length_m : the funnel's radius becomes infinite this far beyond each end, m (``L`` above), so
+        the sheath lets the tendon go continuously; further out, and farther than
+        :data:`FUNNEL_REACH` ``* funnel_length_m`` from the mouth's centre, it holds nothing.  Defaults
+        (0.25, 12 mm) let BICL leave its groove and pulley without a route change over the whole range.
+        A cone without an end would hold the tendon far from the sheath, e.g. BICL across the whole
+        humeral head.
     """
 
     name: str
@@ -70,8 +79,8 @@ class Sheath:
     segments: tuple[str, ...]
     centre_line: np.ndarray
     radius_m: float
-    funnel_slope: float = 0.5
-    funnel_length_m: float = 6e-3
+    funnel_slope: float = 0.25
+    funnel_length_m: float = 12e-3
 
     __repr__ = summary_repr
 
@@ -106,12 +115,13 @@ class Sheath:
         lo[0], hi[-1] = -np.inf, np.inf  # the end pieces extend along their axis into the funnels
         sc = np.clip(s, lo, hi)
         out = np.maximum(0.0, np.maximum(-sc, sc - L))  # distance beyond the nearer end, on an end piece
-        free = out >= self.funnel_length_m
-        q = np.maximum(np.where(free, 0.0, 1.0 - out / self.funnel_length_m), 1e-12)
-        r = self.radius_m + self.funnel_slope * out / q
-        dr = np.where(out > 0, self.funnel_slope / (q * q), 0.0) * np.where(sc < 0, -1.0, 1.0)
         perp = p[:, None, :] - (a[None] + sc[..., None] * t[None])
         dist = np.linalg.norm(perp, axis=2)
+        free = (out >= self.funnel_length_m) | ((out > 0) & (dist >= FUNNEL_REACH * self.funnel_length_m))
+        u = out / self.funnel_length_m
+        q = np.maximum(np.where(free, 0.0, 1.0 - u), 1e-12)
+        r = self.radius_m + self.funnel_slope * out * u / q
+        dr = np.where(out > 0, self.funnel_slope * u * (2.0 - u) / (q * q), 0.0) * np.where(sc < 0, -1.0, 1.0)
         grad = dr[..., None] * t[None] - perp / np.maximum(dist, 1e-12)[..., None]
         # Beyond the funnel a piece holds nothing: a large distance, no gradient.
         phi = np.where(free, 1.0, r - dist)

@@ -248,12 +248,14 @@ def _solve_methods(state, methods: tuple[str, ...]) -> dict[tuple[str, int], tup
 
 
 def _wrap(anatomy: Anatomy, job: tuple) -> tuple[list, float]:
-    """The study's paths and the seconds they took; ``job`` = (poses, processes)."""
-    from ..wrapping import wrap_many
+    """The study's paths and the seconds they took; ``job`` = (poses, processes, articular parameters): the
+    paths wrap over the same articular geometry as the contact model (a labrum or version what-if moves both)."""
+    from ..wrapping import WrapOptions, wrap_many
 
-    poses, processes = job
+    poses, processes, articular = job
     t0 = time.perf_counter()
-    return wrap_many(anatomy, poses, processes=processes, progress=False), time.perf_counter() - t0
+    return (wrap_many(anatomy, poses, processes=processes, progress=False, options=WrapOptions(articular=articular)),
+            time.perf_counter() - t0)
 
 
 def _rows(cp, s: _Setup, sols, crit, socket: Glenoid):
@@ -361,7 +363,7 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
     # is imported before the worker starts (see import_drake).
     import_drake()
     one_block = len(s.poses) <= WrapOptions().anchor_every
-    job = (s.poses, 1 if one_block else s.processes)
+    job = (s.poses, 1 if one_block else s.processes, s.articular)
     with beside(_wrap, job, state=anatomy, processes=s.processes if one_block else 1) as wrapping:
         cp = build_plant(anatomy, s.articular)
         timings["contact_build"] = time.perf_counter() - t0

@@ -139,7 +139,7 @@ def run_map_task(task: MapTask) -> list[dict]:
 
     anatomy = _anatomy(task.anatomy)
     ctx = _contact(task.anatomy, task.articular)
-    paths = _paths(task.anatomy, task.pose)
+    paths = _paths(task.anatomy, task.pose, task.articular)
     rows = []
     for w in task.what_ifs:
         for m in task.methods:

@@ -9,9 +9,9 @@ recipes, which hash by content):
 * the contact plant of each articular variant and its stability-table rows
   (:func:`_contact`; rows come from the disk cache, content-keyed, written
   atomically, so workers that need the same row share it safely);
-* the wrapped paths of each pose (:func:`_paths`; what-ifs that only
-  disable segments or change the articular model do not change the default
-  wrapping, so one pose's paths serve all of them).
+* the wrapped paths of each pose and articular variant (:func:`_paths`:
+  the paths wrap over the variant's joint, as the contact model does;
+  what-ifs that only disable segments share them).
 
 Per case: the load at the pose, the force problem with the what-if's
 disabled segments, judged in the articular variant's socket frame; forces
@@ -126,10 +126,11 @@ def _contact(spec: AnatomySpec, articular: ArticularParameters) -> _Contact:
 
 
 @functools.lru_cache(maxsize=PATHS_CACHE_SIZE)
-def _paths(spec: AnatomySpec, pose: Pose):
-    from ..wrapping import wrap
+def _paths(spec: AnatomySpec, pose: Pose, articular: ArticularParameters):
+    """The paths at a pose, wrapped over the articular variant's joint (the contact model's geometry)."""
+    from ..wrapping import WrapOptions, wrap
 
-    return wrap(_anatomy(spec), pose)
+    return wrap(_anatomy(spec), pose, options=WrapOptions(articular=articular))
 
 
 def case_forces(ctx: _Contact, problem, method: str, stability: str, margin: float):
@@ -272,7 +273,7 @@ def run_group(task: GroupTask) -> GroupResult:
     try:
         anatomy = _anatomy(task.anatomy)
         ctx = _contact(task.anatomy, task.articular)
-        paths = _paths(task.anatomy, task.pose)
+        paths = _paths(task.anatomy, task.pose, task.articular)
     except ShoulderDrakeError as exc:  # the whole group cannot start: every case says why
         rows = []
         for c in task.cases:

@@ -29,6 +29,7 @@ from ._field_kernel import field_point  # noqa: E402
 from ._string_kernel import inner_qp  # noqa: E402
 
 # The reference's constants (numba freezes them at compile time).
+from ..anatomy.sheaths import FUNNEL_REACH  # noqa: E402
 from .solver import (_CYCLE_FLIPS, _MERIT_RTOL, _MERIT_SLACK, _MERIT_WEIGHT, _REVERSAL_COS,  # noqa: E402
                      _STALL_STEP_TOLS)
 
@@ -52,7 +53,11 @@ def _tube_point(C, radius, slope, flen, x, g):  # pragma: no cover - compiled
         hi = np.inf if k == n - 1 else L
         sc = min(max(s, lo), hi)
         out = max(0.0, max(-sc, sc - L))
-        if out >= flen:
+        p0 = x[0] - (C[k, 0] + sc * t0)
+        p1 = x[1] - (C[k, 1] + sc * t1)
+        p2 = x[2] - (C[k, 2] + sc * t2)
+        dist = np.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+        if out >= flen or (out > 0.0 and dist >= FUNNEL_REACH * flen):
             ph = 1.0  # beyond the funnel a piece holds nothing
             if ph > best:
                 best = ph
@@ -60,13 +65,10 @@ def _tube_point(C, radius, slope, flen, x, g):  # pragma: no cover - compiled
                 g[0, 1] = 0.0
                 g[0, 2] = 0.0
             continue
-        q = max(1.0 - out / flen, 1e-12)
-        r = radius + slope * out / q
-        dr = (slope / (q * q) if out > 0 else 0.0) * (-1.0 if sc < 0 else 1.0)
-        p0 = x[0] - (C[k, 0] + sc * t0)
-        p1 = x[1] - (C[k, 1] + sc * t1)
-        p2 = x[2] - (C[k, 2] + sc * t2)
-        dist = np.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+        u = out / flen
+        q = max(1.0 - u, 1e-12)
+        r = radius + slope * out * u / q
+        dr = (slope * u * (2.0 - u) / (q * q) if out > 0 else 0.0) * (-1.0 if sc < 0 else 1.0)
         ph = r - dist
         if ph > best:
             best = ph
@@ -205,7 +207,8 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
     radius), tunnels t_* (centre lines stacked in t_pts, piece ranges t_off, members (T, K))."""
     M = X.shape[0]
     nf = f_R.shape[0]
-    nb = nf + t_R.shape[0]
+    nt = t_R.shape[0]
+    nb = nf + nt
     phi = np.empty((M, nb))
     grad = np.empty((M, nb, 3))
     w = np.empty((6, 4))
@@ -285,7 +288,20 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
                 act[j, b] = active[i, b]
                 for a in range(3):
                     gr[j, b, a] = grad[i, b, a]
-        delta, bad_node = inner_qp(fr, rhs0, ph, gr, cand, act, mu, tol, max_inner)
+        # The sheaths' curvature (:func:`.solver.tunnel_curvature`): lambda (I - g g^T / |g|^2) / r.
+        Dx = np.zeros((R, 3, 3))
+        for t in range(nt):
+            b = nf + t
+            for j in range(R):
+                if not act[j, b]:
+                    continue
+                g2 = max(gr[j, b, 0] ** 2 + gr[j, b, 1] ** 2 + gr[j, b, 2] ** 2, 1e-300)
+                lam = max(0.0, -(rhs0[j, 0] * gr[j, b, 0] + rhs0[j, 1] * gr[j, b, 1] + rhs0[j, 2] * gr[j, b, 2])) / g2
+                c = lam / t_radius[t]
+                for a in range(3):
+                    for e in range(3):
+                        Dx[j, a, e] += c * ((1.0 if a == e else 0.0) - gr[j, b, a] * gr[j, b, e] / g2)
+        delta, bad_node = inner_qp(fr, rhs0, ph, gr, cand, act, mu, tol, max_inner, Dx)
         if bad_node >= 0:
             # Only the segment holding the failing pivot is affected: freeze it, redo the others.
             k = seg[rows[bad_node]]

@@ -106,7 +106,7 @@ def _chain_solve(first, D, rhs, x, Si, y):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def inner_qp(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):  # pragma: no cover - compiled
+def inner_qp(first, rhs0, ph, gr, cand, act, mu, tol, max_inner, Dx):  # pragma: no cover - compiled
     """The active-set loop of one SQP iteration (module docstring).
 
     Parameters
@@ -118,6 +118,8 @@ def inner_qp(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):  # pragma: no 
     act : (R, nb) bool, the active set (updated in place)
     mu, tol : penalty and the solver's tolerance (m)
     max_inner : passes at the most
+    Dx : (R, 3, 3) added to each node's diagonal block (the curvature of the sheaths' constraints,
+        :func:`.solver.tunnel_curvature`; zeros for none)
 
     Returns
     -------
@@ -149,7 +151,7 @@ def inner_qp(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):  # pragma: no 
                 for a in range(3):
                     rhs[i, a] = rhs0[i, a]
                     for b in range(3):
-                        D[i, a, b] = 4.0 if a == b else 0.0
+                        D[i, a, b] = (4.0 if a == b else 0.0) + Dx[i, a, b]
                 for c in range(nb):
                     if act[i, c]:
                         for a in range(3):

@@ -29,7 +29,7 @@ def banded(first: np.ndarray, D: np.ndarray) -> np.ndarray:
     return ab
 
 
-def inner_numpy(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
+def inner_numpy(first, rhs0, ph, gr, cand, act, mu, tol, max_inner, Dx=None):
     """:func:`.solver._inner` in numpy: (step (R, 3), the first node whose block is not positive definite
     or -1); ``act`` (R, nb) is updated in place.
 
@@ -41,6 +41,8 @@ def inner_numpy(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
     delta = np.zeros((R, 3))
     for _ in range(max_inner):
         D = np.broadcast_to(4.0 * np.eye(3), (R, 3, 3)).copy()
+        if Dx is not None:
+            D += Dx
         rhs = rhs0.copy()
         for b in range(ph.shape[1]):
             m = act[:, b]

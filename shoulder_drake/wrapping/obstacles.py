@@ -48,10 +48,16 @@ class Socket:
     """The glenoid socket as a closed triangle surface in J (m): cartilage and labrum faces, filled behind.
 
     vertices : (n, 3) m; faces : (f, 3) int, outward-oriented
+    clip_radius_m : the solid is cut to ``|x| >= clip_radius_m`` (None: not cut): the contact model's
+        labrum lip rises into the head sphere (it is compressed by the head there, the contact model's
+        interpenetration), which no tendon can reach; for the wrapping the socket keeps only what lies
+        outside the head sphere less :data:`CLOSED_JOINT_M`, or a tuberosity passing the rim at high
+        elevation (SSP2 at 110-120 deg) met lip that the head itself holds down.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
+    clip_radius_m: float | None = None
 
     __repr__ = summary_repr
 
@@ -63,7 +69,7 @@ class Socket:
         V, T = socket_solid(glenoid, head_radius_m, params,
                             back_radius_m=float(glenoid.mesh_offset_m) + SOCKET_BACK_MARGIN_M,
                             closed_joint_m=CLOSED_JOINT_M)
-        return cls(vertices=V, faces=_boundary(T))
+        return cls(vertices=V, faces=_boundary(T), clip_radius_m=float(head_radius_m) - CLOSED_JOINT_M)
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
         """(m,) exact signed distance, m (negative inside): closest point on the surface, sign by winding number."""
@@ -74,10 +80,13 @@ class Socket:
         F = np.ascontiguousarray(self.faces, dtype=np.int64)
         d2, _, _ = igl.point_mesh_squared_distance(q, V, F)
         w = np.asarray(igl.fast_winding_number(V, F, q))
-        return np.where(w > 0.5, -1.0, 1.0) * np.sqrt(np.asarray(d2))
+        d = np.where(w > 0.5, -1.0, 1.0) * np.sqrt(np.asarray(d2))
+        if self.clip_radius_m is None:
+            return d
+        return np.maximum(d, self.clip_radius_m - np.linalg.norm(q, axis=1))  # CSG intersection with |x| >= clip
 
     def key(self) -> tuple:
-        return ("socket", content_key(self.vertices, self.faces))
+        return ("socket", content_key(self.vertices, self.faces), self.clip_radius_m)
 
 
 def articular_solids(anatomy, articular) -> tuple[tuple, tuple]:

@@ -171,7 +171,7 @@ def solve_strings(
     bodies: Sequence[BodyEval],
     settings: SolverSettings = SolverSettings(),
     holes: Sequence[tuple[int, np.ndarray, float]] = (),
-    tunnels: Sequence[tuple[BodyEval, np.ndarray]] = (),
+    tunnels: Sequence[tuple[BodyEval, np.ndarray, float]] = (),
 ) -> SolveResult:
     """Relax all strings from the initial nodes ``X0`` (M, 3).
 
@@ -186,7 +186,7 @@ def solve_strings(
         Per-segment balls cut out of a body (CSG difference, continuous):
         used around attachments so the string can reach a point that a
         thin edge would otherwise hide.
-    tunnels : sequence of (evaluator, members (K,) bool)
+    tunnels : sequence of (evaluator, members (K,) bool, radius m)
         Per-segment constraints ``phi >= 0`` that hold a segment inside a
         sheath (:class:`shoulder_drake.anatomy.sheaths.Sheath`), added as
         further constraint columns after the bodies; nodes of other
@@ -201,6 +201,7 @@ def solve_strings(
     """
     X = np.array(X0, dtype=float)
     n_bodies = len(bodies)
+    radii = [float(t[2]) for t in tunnels]
     K, M, nb = len(chain.counts), chain.n_nodes, len(bodies) + len(tunnels)
     mu, tol = settings.penalty, settings.tol_m
     iterations = np.zeros(K, np.int64)
@@ -216,7 +217,7 @@ def solve_strings(
         phi - |step| instead of a field evaluation (most nodes of long,
         free spans), so only nodes that may reach the active margin are
         evaluated."""
-        for t, (f, members) in enumerate(tunnels):
+        for t, (f, members, _) in enumerate(tunnels):
             b = n_bodies + t
             inside = members[chain.seg[rows]]
             phi[rows[~inside], b] = 1.0  # not held by this sheath
@@ -280,7 +281,8 @@ def solve_strings(
         ph, gr = phi[rows], grad[rows]
         cand = ph < settings.active_margin_m
         act = active[rows]  # a copy (fancy indexing): restored below if the step is undone
-        delta, bad_node = _inner(first, rhs0, ph, gr, cand, act, mu, tol, _MAX_INNER)
+        Dx = tunnel_curvature(rhs0, ph, gr, act, radii, n_bodies) if len(tunnels) else None
+        delta, bad_node = _inner(first, rhs0, ph, gr, cand, act, mu, tol, _MAX_INNER, Dx)
         bad = -1 if bad_node < 0 else int(seg[bad_node])
         if bad >= 0:
             # The system is block diagonal by segment, so only the segment holding the
@@ -389,7 +391,36 @@ def _merit(chain: Chain, rows: np.ndarray, Xr: np.ndarray, phir: np.ndarray, A: 
     return np.bincount(seg, weights=e, minlength=K)
 
 
-def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
+def tunnel_curvature(rhs0: np.ndarray, ph: np.ndarray, gr: np.ndarray, act: np.ndarray,
+                     radii: Sequence[float], n_bodies: int) -> np.ndarray:
+    """(R, 3, 3) the sheaths' share of the Lagrangian's Hessian at the nodes' current state.
+
+    A sheath's constraint ``phi = r - dist`` is concave (its inside is convex), so its linearisation
+    is softer than the tube: a string lying along the wall slides round it in the QP step and comes
+    back, for ever (BICL along its groove).  The missing stiffness is ``-lambda hess(phi) = lambda
+    (I - t t^T - n n^T) / dist``; it is taken as ``lambda (I - g g^T / |g|^2) / r`` with the tunnel's
+    radius ``r`` for the distance (its smallest value, so never softer than the tube) and ``lambda =
+    max(0, -rhs0 . g) / |g|^2``, the multiplier that balances the string's own force, for each
+    sheath constraint active at the node.  Obstacles need none: their linearisation is stiffer than
+    their surface, which only shortens the steps.
+
+    rhs0 : (R, 3) the string's force -dE/dx; ph, gr, act : (R, nb), (R, nb, 3), (R, nb) as the inner QP's;
+    radii : the tunnels' radii (m), for the columns after the ``n_bodies`` bodies.
+    """
+    Dx = np.zeros((len(rhs0), 3, 3))
+    for t, radius in enumerate(radii):
+        b = n_bodies + t
+        m = act[:, b]
+        if not m.any():
+            continue
+        g = gr[m, b]
+        g2 = np.maximum((g * g).sum(1), 1e-300)
+        lam = np.maximum(0.0, -(rhs0[m] * g).sum(1)) / g2
+        Dx[m] += (lam / radius)[:, None, None] * (np.eye(3) - g[:, :, None] * g[:, None, :] / g2[:, None, None])
+    return Dx
+
+
+def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner, Dx=None):
     """The active-set QP of one SQP iteration, compiled (:mod:`._string_kernel`): (step (R, 3), the first
     node whose block is not positive definite or -1); ``act`` (R, nb) is updated in place.
 
@@ -403,8 +434,10 @@ def _inner(first, rhs0, ph, gr, cand, act, mu, tol, max_inner):
     if len(first) and not first[0]:  # the chain solve starts a string at the first row
         raise SolverError("the rows of the string solver's inner QP must start with a segment's first node "
                           "(an internal error; please report it).")
+    Dx = np.zeros((len(first), 3, 3)) if Dx is None else np.ascontiguousarray(Dx, dtype=float)
     return inner_qp(np.ascontiguousarray(first), np.ascontiguousarray(rhs0), np.ascontiguousarray(ph),
-                    np.ascontiguousarray(gr), np.ascontiguousarray(cand), act, float(mu), float(tol), int(max_inner))
+                    np.ascontiguousarray(gr), np.ascontiguousarray(cand), act, float(mu), float(tol), int(max_inner),
+                    Dx)
 
 
 __all__ = ["Chain", "SolverSettings", "SolveResult", "Solved", "solve_strings", "BodyEval"]

@@ -68,19 +68,17 @@ class WrapOptions:
         The joint's articular geometry the paths wrap over, the same the
         contact model uses (:mod:`.obstacles`): the cartilage-covered head
         cap on the humerus, the glenoid cartilage and labrum (filled behind
-        to the bone) on the scapula.  A what-if that changes it (labrum
-        removed, version) changes both stages.  None (default, for now):
-        the bare bone meshes.  Opt-in (issue 12): without ``sheaths`` BICL
-        finds the crevice between the head and the anterior labrum and
-        does not converge at 0-45 deg; with both, and the warped scapula,
-        the moment-arm identity still fails at the edge of the range (SSP2
-        at 110-120 deg elevation).
+        to the bone) on the scapula, so nothing passes between head and
+        socket.  Default: the contact model's default parameters; a study
+        or command with an articular what-if (labrum removed, version)
+        wraps with its own parameters, so it changes both stages.  None:
+        the bare bone meshes (the model before issue 12, where the biceps
+        long head ran through the joint gap).
     sheaths : bool
         Hold segments in the anatomy's sheaths (``Anatomy.sheaths``: the
         bicipital groove and the biceps pulley over the head for the long
-        head of the biceps).  Default off for now (issue 12), with
-        ``articular``: BICL then abducts at 0-60 deg and converges there,
-        but needs ~100 solver iterations per pose.
+        head of the biceps, which then runs over the head and abducts at
+        0-60 deg).  Default on.
     solver : SolverSettings
     """
 
@@ -95,8 +93,8 @@ class WrapOptions:
     route_ma_rate_m: float = 0.5
     origin_clearance_m: float = 5e-3
     skin_m: float = 5e-5
-    articular: ArticularParameters | None = None
-    sheaths: bool = False
+    articular: ArticularParameters | None = field(default_factory=ArticularParameters)
+    sheaths: bool = True
     solver: SolverSettings = field(default_factory=SolverSettings)
 
 

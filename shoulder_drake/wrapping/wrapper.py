@@ -52,8 +52,9 @@ from .types import BODY_NAMES, MusclePath, WrapOptions
 #: Bumped whenever the rest-route construction changes, so old cache entries are ignored (2: the
 #: compiled solver kernels, whose rounding differs from the numpy solver's in the last digits; 3: cycles broken
 #: by merit-judged steps, the sheath funnels that end and the biceps pulley; 4: the solver compiled whole,
-#: rounding in another order).
-REST_VERSION = 4
+#: rounding in another order; 5: the sheaths' curvature in the QP, smooth mouths, funnels that reach only near
+#: their mouths).
+REST_VERSION = 5
 #: Radius of the ball cut from the humerus body around an insertion buried in the head cap, m.
 INSERTION_CLEARANCE_M = 3e-3
 
@@ -131,10 +132,22 @@ class Wrapper:
 
     # -- geometry helpers ---------------------------------------------------
     def _initial_curve(self, k: int, n_eval: int) -> np.ndarray:
+        """(n_eval, 3) the cold start at rest (H = J): a quadratic from the insertion along the table's initial
+        direction to the origin; for a segment held by a sheath, the polyline insertion - the sheath's centre
+        line - origin (a quadratic through the head left BICL's last chord through the head)."""
         A, B, d = self.A_H[k], self.B_J[k], self.d_H[k]
-        W = A + 0.5 * np.linalg.norm(B - A) * d
-        t = np.linspace(0.0, 1.0, n_eval)[:, None]
-        return (1 - t) ** 2 * A + 2 * t * (1 - t) * W + t ** 2 * B
+        t = np.linspace(0.0, 1.0, n_eval)
+        held = [sh for sh in self.sheaths if self.ids[k] in sh.segments]
+        if not held:
+            W = A + 0.5 * np.linalg.norm(B - A) * d
+            t = t[:, None]
+            return (1 - t) ** 2 * A + 2 * t * (1 - t) * W + t ** 2 * B
+        C = np.asarray(held[0].centre_line)
+        if np.linalg.norm(C[-1] - A) < np.linalg.norm(C[0] - A):
+            C = C[::-1]
+        P = np.vstack([A, C, B])
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+        return np.column_stack([np.interp(t * s[-1], s, P[:, a]) for a in range(3)])
 
     def bodies(self, R_JH: np.ndarray) -> tuple[BodyEval, BodyEval]:
         """Evaluators of the humerus (turned by ``R_JH``, (3, 3)) and the scapula, in J.

@@ -30,7 +30,10 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
 REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
-REFERENCE_NOTE = ("issue 14 (session 9): the seat's line search retries a failing step on a fresh "
+REFERENCE_NOTE = ("issue 12 (session 10): the one-joint model is the default -- warped scapula, articular obstacles, "
+                  "the biceps sheath (BICL runs over the head and abducts): every force, reaction and translation "
+                  "moves (ASFE reactions -10 to -25 % at 10-80 deg; README 'Results against the thesis'). "
+                  "Issue 14 (session 9): the seat's line search retries a failing step on a fresh "
                   "finite-difference Jacobian before halving, and stops after two fresh steps that each gain < 1 % "
                   "(422 -> 340 contact evaluations): forces and reactions unchanged, translations move "
                   "<= 0.0007 mm, contact areas <= 0.14 mm2, peak pressures <= 0.002 MPa. "

@@ -18,7 +18,8 @@ that the biceps long head (BICL) abducts in the scapular plane at 0-60 deg.
 The default model is the one joint: the warped scapula, the articular
 obstacles and the sheaths.  ``--bare`` checks the model before issue 12
 instead (``load_anatomy(warp_scapula=False)``, ``WrapOptions(articular=None,
-sheaths=False)``), written by default to ``analysis/figures/moment_arm_bands_bare``.
+sheaths=False, origin_clearance_m=5e-3)``), written by default to
+``analysis/figures/moment_arm_bands_bare``.
 
 Writes into ``--out`` (default ``analysis/figures/moment_arm_bands``):
 ``moment_arm_bands_<muscle>.png`` (one per muscle, both planes where T8 has
@@ -181,7 +182,7 @@ def main(argv=None) -> int:
         args.out = Path("analysis/figures/moment_arm_bands_bare")
     args.out.mkdir(parents=True, exist_ok=True)
     anatomy = sd.load_anatomy(warp_scapula=not args.bare)
-    options = sd.WrapOptions(articular=None, sheaths=False) if args.bare else None
+    options = sd.WrapOptions(articular=None, sheaths=False, origin_clearance_m=5e-3) if args.bare else None
     check = moment_arm_bands(anatomy, options, processes=args.processes, step_rad=math.radians(args.step_deg))
     with open(args.out / "moment_arm_bands.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(ROW_COLUMNS))
@@ -193,7 +194,7 @@ def main(argv=None) -> int:
                "t8_sources": sorted({r.source for r in read_t8()}),
                "digitised_from": "Hik & Ackland 2019, J Anat (re-plots of the primaries, 15 deg steps, about +-1 mm)",
                "curve_step_deg": args.step_deg, "version": sd.__version__,
-               "model": ("bare: load_anatomy(warp_scapula=False), WrapOptions(articular=None, sheaths=False)"
+               "model": ("bare: load_anatomy(warp_scapula=False), WrapOptions(articular=None, sheaths=False, origin_clearance_m=5e-3)"
                          if args.bare else "default: the one joint (warped scapula, articular obstacles, sheaths)"),
                **check.summary()}
     (args.out / "moment_arm_bands_summary.json").write_text(dumps(summary) + "\n")

@@ -146,18 +146,31 @@ def test_rest_paths_are_complete(anatomy, rest):
         assert 0.04 < p.length_m < 0.35
 
 
-def _depth(anatomy, paths, exempt):
-    """Deepest path node inside either bone (exact meshes), outside the origin exemption balls."""
-    worst = 0.0
+def _depth(anatomy, paths, exempt, articular=None):
+    """Deepest path node inside either bone (exact meshes) and inside the articular surfaces the paths wrap over
+    (the head cap outside the clearance balls of the insertions it buries, the socket: exact), outside the
+    origin exemption balls: (bones, articular surfaces), m."""
+    from shoulder_drake.wrapping.obstacles import articular_solids
+    from shoulder_drake.wrapping.wrapper import INSERTION_CLEARANCE_M
+
+    caps, sockets = articular_solids(anatomy, articular)
+    bone = joint = 0.0
     for mps in paths:
         R = mps.pose.R_JH
         for p, m in zip(mps, anatomy.muscles):
             q = p.points[1:-1]
-            worst = max(worst, -anatomy.humerus.signed_distance(q @ R).min())
+            q_H = q @ R
+            bone = max(bone, -anatomy.humerus.signed_distance(q_H).min())
+            for cap in caps:
+                clear = np.linalg.norm(q_H - m.p_H_insertion, axis=1) > INSERTION_CLEARANCE_M + 1e-4
+                if clear.any():
+                    joint = max(joint, -cap.signed_distance(q_H[clear]).min())
             far = np.linalg.norm(q - m.p_J_origin, axis=1) > exempt
             if far.any():
-                worst = max(worst, -anatomy.scapula.signed_distance(q[far]).min())
-    return worst
+                bone = max(bone, -anatomy.scapula.signed_distance(q[far]).min())
+                for sock in sockets:
+                    joint = max(joint, -sock.signed_distance(q[far]).min())
+    return bone, joint
 
 
 def test_no_path_point_inside_a_bone(anatomy):
@@ -165,7 +178,11 @@ def test_no_path_point_inside_a_bone(anatomy):
         [sd.Pose.from_degrees(0, 0, g) for g in (-60, 60)] + [sd.Pose.from_degrees(60, 60, 20)]
     res = [sd.wrap(anatomy, p) for p in poses]
     exempt = sd.WrapOptions().origin_clearance_m + 1e-4
-    assert _depth(anatomy, res, exempt) < 1e-4
+    bone, joint = _depth(anatomy, res, exempt, sd.WrapOptions().articular)
+    assert bone < 1e-4
+    # Known (issue 12): the 1 mm spline rounds the labrum's sharp edges, so a string wrapping the rim can end
+    # up to 0.28 mm inside the exact socket (SSP2 at 93-115 deg elevation, BICL at 56-60 deg internal rotation).
+    assert joint < 3e-4
 
 
 def test_wrap_many_matches_wrap_and_is_process_independent(anatomy):

@@ -60,6 +60,10 @@ class WrapOptions:
         without this the discrete string hooks round the edge in a span it
         cannot resolve (chords up to 3x the node spacing) and its length
         loses the moment-arm identity.  Insertions are never exempted.
+        2 mm since the scapula is warped onto the table's origins (it was
+        5 mm when origins snapped 9-11 mm onto the rigidly fitted bone);
+        without any, DEL5's string from the edge of the spine loses the
+        identity by 1.8 mm (0.6 mm with 2 mm).
     skin_m : float, m
         Nodes are kept this far outside the field's zero level, which
         absorbs the interpolation error of the fields (99th percentile
@@ -91,7 +95,7 @@ class WrapOptions:
     anchor_every: int = 50
     route_tol_m: float = 0.05e-3
     route_ma_rate_m: float = 0.5
-    origin_clearance_m: float = 5e-3
+    origin_clearance_m: float = 2e-3
     skin_m: float = 5e-5
     articular: ArticularParameters | None = field(default_factory=ArticularParameters)
     sheaths: bool = True

@@ -4,10 +4,11 @@ Runs the README's main job (``shoulder-drake elevation``) and compares its
 CSV, every column except ``time_*`` and the version, with
 ``tests/data/main_job_issue13.csv`` via ``analysis/check_refactor.py`` (first
 written at 222b331 before the issue-10 refactor, rewritten by issue 13's
-force-stage changes; its sum-force2 / sum-stress2 / sum-activation2 rows are
-checked against the 222b331 table too, which those changes did not touch, to
-physical tolerances since the stability-ratio fix and new library versions
-moved them slightly).  When a change moves the numbers on purpose
+force-stage changes and by later sessions, each named in
+``check_refactor.REFERENCE_NOTE``).  Until session 10 the sum-force2 /
+sum-stress2 / sum-activation2 rows were also held to the 222b331 table at
+physical tolerances; the one-joint paths of issue 12 moved every number on
+purpose, so that check ended there.  When a change moves the numbers on purpose
 (new anatomy or paths), regenerate the reference
 (``python analysis/check_refactor.py --write-reference``) and name the new
 commit here and in ``check_refactor.REFERENCE_COMMIT``.
@@ -20,7 +21,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -41,19 +41,6 @@ def test_main_job_matches_the_pre_refactor_csv(tmp_path):
     new, ref = chk.read_table(out / "elevation.csv"), chk.read_table(chk.REFERENCE)
     assert len(new) == len(ref) == 9 * 6
     assert chk.compare(new, ref) == []
-    # The QPs issue 13 left alone are still the pre-refactor numbers, to within what the stability-ratio
-    # restart fix (TABLE_VERSION 5) and the library versions of a fresh install move (measured 2026-12-21:
-    # forces <= 2.2 N and 0.9 %, reactions <= 1.4 %, translations <= 0.05 mm): a physical, not a bitwise, check.
-    old = chk.read_table(ROOT / "tests" / "data" / "main_job_222b331.csv")
-    keep = ("sum-force2", "sum-stress2", "sum-activation2")
-    for r, q in zip([r for r in new if r["method"] in keep], [r for r in old if r["method"] in keep]):
-        for k in q:
-            if k.startswith("force_") and k != "force_status":
-                assert abs(float(r[k]) - float(q[k])) <= max(3.0, 0.015 * float(q[k])), (r["method"], k)
-            elif k.startswith("translation_"):
-                assert abs(float(r[k]) - float(q[k])) <= 0.08, (r["method"], k)
-            elif k == "joint_reaction_N":
-                assert float(r[k]) == pytest.approx(float(q[k]), rel=0.02), r["method"]
 
 
 def test_the_comparison_can_fail():

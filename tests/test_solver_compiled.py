@@ -15,7 +15,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import shoulder_drake as sd
-from shoulder_drake.anatomy.articular import ArticularParameters
 from shoulder_drake.anatomy.sheaths import Sheath
 from shoulder_drake.wrapping._solve_kernel import _tube_point
 from shoulder_drake.wrapping.exits import span_ends
@@ -67,17 +66,18 @@ def _compare(w: Wrapper, idx, elevations_rad, node_tol_m=1e-7):
 
 
 def test_compiled_solver_matches_the_reference_on_the_default_model(anatomy):
+    """The one joint: sheath tunnels (BICL's groove and pulley, with their curvature in the QP) and clearance
+    balls cut from both bones."""
     w = Wrapper(anatomy)
     _compare(w, list(range(len(w.ids))), np.radians([20.0, 70.0, 115.0]))
 
 
 @pytest.mark.slow
-def test_compiled_solver_matches_the_reference_in_the_one_joint_model():
-    """Sheath tunnels (BICL's groove and pulley) and clearance balls cut from both bones."""
-    a = sd.load_anatomy(warp_scapula=True)
-    w = Wrapper(a, sd.WrapOptions(articular=ArticularParameters(), sheaths=True))
-    idx = [w.ids.index(m) for m in ("BICL", "SSP1", "SSC2", "DEL2")]
-    _compare(w, idx, np.radians([1.0, 30.0]), node_tol_m=2e-5)
+def test_compiled_solver_matches_the_reference_on_the_bare_model():
+    """The model before issue 12 (still an option): rigid registration, bare bones, no sheaths."""
+    a = sd.load_anatomy(warp_scapula=False)
+    w = Wrapper(a, sd.WrapOptions(articular=None, sheaths=False, origin_clearance_m=5e-3))
+    _compare(w, list(range(len(w.ids))), np.radians([1.0, 30.0]))
 
 
 @settings(max_examples=60, deadline=None)

@@ -43,14 +43,14 @@ def main(argv=None) -> int:
     for r in check.records:
         if r.in_band:
             continue
-        lo, hi = r.band_lo_m, r.band_hi_m
-        need = hi if r.model_m > hi else lo  # the band edge on the model's side
+        need = r.band_hi_m if r.model_m > r.band_hi_m else r.band_lo_m  # the band edge on the model's side
         pose = sd.Pose(0.0, r.angle_rad, 0.0) if r.plane == "scaption" else sd.Pose(0.0, 0.0, r.angle_rad)
         e = pose.motion_axes.matrix[0 if r.plane == "scaption" else 2]  # rows: elevation, plane, axial axes
         paths = sd.wrap(a, pose, list(MUSCLE_GROUPS[r.muscle]))
         f = np.array([a.muscle(p.id).fmax_N for p in paths])
         straight = np.array([len(p.contact_bodies) == 0 for p in paths], float)
-        reach = np.array([np.linalg.norm(np.asarray(p.points[0]) - (np.asarray(p.points[0]) @ e) * e) for p in paths])
+        ins = np.array([p.points[0] for p in paths])  # (k, 3) the insertions in J
+        reach = np.linalg.norm(ins - (ins @ e)[:, None] * e, axis=1)
         bound = float(f @ reach / f.sum())
         rows.append({"plane": r.plane, "muscle": r.muscle, "angle_deg": round(math.degrees(r.angle_rad)),
                      "model_mm": r.model_m * 1e3, "band_edge_mm": need * 1e3,

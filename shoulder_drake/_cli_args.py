@@ -129,6 +129,16 @@ def _articular(args: argparse.Namespace):
     return ArticularParameters(labrum=not args.no_labrum, version_rad=math.radians(version))
 
 
+def _articular_of(args: argparse.Namespace):
+    """The command's articular parameters: :func:`_articular` where it has the what-if flags, else its
+    --no-labrum alone (or the defaults).  The contact model and the wrapping use the same."""
+    from .anatomy.articular import ArticularParameters
+
+    if hasattr(args, "glenoid_version_deg"):
+        return _articular(args)
+    return ArticularParameters(labrum=not getattr(args, "no_labrum", False))
+
+
 def _hand_load(args: argparse.Namespace) -> float:
     return _finite("--hand-load-N", args.hand_load_N, 0.0, math.inf, " N")
 

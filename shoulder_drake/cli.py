@@ -19,7 +19,7 @@ from . import _log
 from ._cli_export import add_export_opensim, add_vtk_arg, check_vtk, vtk_equilibrium, vtk_paths, vtk_study
 from ._cli_args import (
     _add_anatomy_args, _add_common, _add_load_args, _add_method_args, _add_pose_args, _add_what_if_args, _anatomy,
-    _articular, _elevations, _finite, _hand_load, _load_from_args, _numbers, _Parser, _pose, _pose_deg, _print_json,
+    _articular, _articular_of, _elevations, _finite, _hand_load, _load_from_args, _numbers, _Parser, _pose, _pose_deg, _print_json,
 )
 from .errors import InputError, ShoulderDrakeError
 
@@ -56,16 +56,6 @@ def cmd_paths(args: argparse.Namespace) -> int:
     rep["wall_time_s"] = time.perf_counter() - t0
     _print_json(rep) if args.json else print_paths(rep)
     return 0
-
-
-def _articular_of(args: argparse.Namespace):
-    """The command's articular parameters (its --no-labrum / --glenoid-version-deg, if it has them): the
-    contact model and the wrapping use the same."""
-    from .anatomy.articular import ArticularParameters
-
-    if hasattr(args, "glenoid_version_deg"):
-        return _articular(args)
-    return ArticularParameters(labrum=not getattr(args, "no_labrum", False))
 
 
 def _forces_for(args, a, pose):
@@ -124,7 +114,6 @@ def cmd_equilibrium(args: argparse.Namespace) -> int:
 
 def cmd_stability_ratios(args: argparse.Namespace) -> int:
     from ._checks import positive_int
-    from .anatomy.articular import ArticularParameters
     from .contact.plant import build_plant
     from .contact.stability import stability_ratios
     from .report import print_stability_ratios
@@ -133,7 +122,7 @@ def cmd_stability_ratios(args: argparse.Namespace) -> int:
     processes = positive_int("--processes", args.processes)
     compression = _finite("--compression-N", args.compression_N, 1e-9, math.inf, " N")
     a = _anatomy(args)
-    cp = build_plant(a, ArticularParameters(labrum=not args.no_labrum))
+    cp = build_plant(a, _articular_of(args))
     r = stability_ratios(cp, compression, method=args.method, processes=processes)
     rep = r.to_dict()
     rep.update(labrum=not args.no_labrum, wall_time_s=time.perf_counter() - t0)

@@ -403,6 +403,8 @@ def test_gate_limits_analytically():
 def test_allow_poor_registration_must_be_a_bool():
     with pytest.raises(sd.InputError, match="allow_poor_registration.*'yes'"):
         sd.load_anatomy(allow_poor_registration="yes")
+    with pytest.raises(sd.InputError, match="warp_scapula.*'yes'"):
+        sd.load_anatomy(warp_scapula="yes")
 
 
 # -- unreadable meshes --------------------------------------------------------

@@ -115,7 +115,7 @@ def content_key(*parts: Any, length: int = 24) -> str:
         if isinstance(p, np.ndarray):
             a = np.ascontiguousarray(p)
             h.update(f"{a.dtype.str}{a.shape}".encode())
-            h.update(a.tobytes())
+            h.update(a)  # the buffer itself: a.tobytes() copied every array first (50 MB per field load)
         else:
             h.update(repr(p).encode())
         h.update(b"\x00")
@@ -162,7 +162,7 @@ def _arrays_digest(arrays: dict[str, np.ndarray]) -> str:
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
         h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
-        h.update(a.tobytes())
+        h.update(a)
     return h.hexdigest()
 
 

@@ -15,10 +15,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import shoulder_drake as sd
+from shoulder_drake.anatomy.frames import rot_x
 from shoulder_drake.anatomy.articular import HEAD_CAP_HALF_ANGLE_RAD, ArticularParameters, HeadCap, socket_solid
 from shoulder_drake.anatomy.sheaths import Sheath
 from shoulder_drake.errors import InputError, ModelError
-from shoulder_drake.wrapping.obstacles import Socket, _boundary
+from shoulder_drake.wrapping.obstacles import Socket, SocketRecipe, _boundary
 
 
 def test_head_cap_is_the_fitted_sphere_on_its_articular_side(anatomy):
@@ -53,6 +54,23 @@ def test_head_cap_distance_is_nearly_1_lipschitz(p):
     # Lipschitz at most 1.2 near the surface on the taper (documented); exactly 1 on the sphere.
     assert np.all(np.abs(cap.signed_distance(x + d) - cap.signed_distance(x[None])) <= 1.2 * np.linalg.norm(d, axis=1)
                   + 1e-12)
+
+
+def test_socket_recipe_keys_without_building_and_builds_the_socket(anatomy):
+    g, R = anatomy.glenoid, anatomy.head_radius_m
+    recipe = SocketRecipe(glenoid=g, head_radius_m=R, params=ArticularParameters())
+    key = recipe.key()
+    assert "solid" not in recipe.__dict__  # keying a cached field needs no mesh (nor matplotlib)
+    # Every input moves the key: parameters, head radius, glenoid.
+    others = [SocketRecipe(glenoid=g, head_radius_m=R, params=ArticularParameters(labrum=False)),
+              SocketRecipe(glenoid=g, head_radius_m=R + 1e-4, params=ArticularParameters()),
+              SocketRecipe(glenoid=g.rotated(rot_x(0.01)), head_radius_m=R, params=ArticularParameters())]
+    assert len({key} | {o.key() for o in others}) == 4
+    assert SocketRecipe(glenoid=g, head_radius_m=R, params=None).key() == key  # None is the default parameters
+    built = Socket.build(g, R, ArticularParameters())
+    x = np.random.default_rng(1).normal(size=(50, 3)) * 0.02
+    assert np.array_equal(recipe.signed_distance(x), built.signed_distance(x))
+    assert np.array_equal(recipe.solid.vertices, built.vertices)
 
 
 @pytest.mark.parametrize("params", [ArticularParameters(), ArticularParameters(labrum=False)])

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -20,26 +23,24 @@ DEFAULT_POSES = 100
 def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.radians(120.0)) -> dict:
     """Time the wrapper on the default anatomy.
 
-    * ``cold_pose_s``: a fresh :class:`Wrapper` (distance fields loaded from
-      the disk cache, built first if absent) solves all 27 segments at
-      30 deg scapular-plane elevation: rest solve plus continuation.
+    * ``cold_pose_s``: in a new process (the caches filled first, the
+      package imported), the anatomy loaded, a :class:`Wrapper` built
+      (distance fields loaded from the disk cache) and all 27 segments
+      solved at 30 deg scapular-plane elevation (rest routes plus
+      continuation); ``cold_pose_field_load_s`` is the wrapper's part.  (In
+      the process that filled the caches numba and everything the first
+      wrapper imported would already be started: not cold.)
     * ``warm_median_ms_per_segment_pose`` / ``warm_p95_...``: per-pose wall
       time / 27 over an ``n_poses`` sweep of scapular-plane elevation
       0..120 deg, warm-started (one core).
     * ``sweep_wall_s_1proc`` / ``_2proc``: wall time of that sweep.
     """
     anatomy = load_anatomy()
-    opts = WrapOptions()
-    Wrapper(anatomy, opts)  # make sure the fields are on disk
-    t0 = time.perf_counter()
-    w = Wrapper(anatomy, opts)
-    t_load = time.perf_counter() - t0
-    idx = list(range(len(w.ids)))
-    t0 = time.perf_counter()
-    pose = Pose(0.0, np.radians(30.0), 0.0)
-    solved, iters = w.continuation(idx, pose.R_JH)
-    w.assemble(idx, pose, pose.R_JH, solved, iters)
-    cold = time.perf_counter() - t0 + t_load
+    idx = list(range(len(Wrapper(anatomy, WrapOptions()).ids)))  # the fields on disk
+    _cold_pose()  # and the rest routes
+    out = subprocess.run([sys.executable, "-c", "import json; from shoulder_drake.wrapping.bench import _cold_pose; "
+                          "print(json.dumps(_cold_pose()))"], capture_output=True, text=True, check=True)
+    cold, t_load = json.loads(out.stdout.strip().splitlines()[-1])
     poses = [Pose(0.0, e, 0.0) for e in np.linspace(0.0, max_elevation_rad, n_poses)]
     wrap_many(anatomy, poses[:3], progress=False)  # import and allocation warm-up
     t0 = time.perf_counter()
@@ -63,6 +64,20 @@ def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.r
         "route_events": int(sum(p.route_event == "route_change" for r in res for p in r)),
         "same_result_1_and_2_processes": bool(same),
     }
+
+
+def _cold_pose() -> tuple[float, float]:
+    """(seconds for anatomy + wrapper + the 30 deg pose, seconds for the wrapper alone): see :func:`bench_wrapping`."""
+    t0 = time.perf_counter()
+    anatomy = load_anatomy()
+    t1 = time.perf_counter()
+    w = Wrapper(anatomy, WrapOptions())
+    t_load = time.perf_counter() - t1
+    idx = list(range(len(w.ids)))
+    pose = Pose(0.0, np.radians(30.0), 0.0)
+    solved, iters = w.continuation(idx, pose.R_JH)
+    w.assemble(idx, pose, pose.R_JH, solved, iters)
+    return time.perf_counter() - t0, t_load
 
 
 __all__ = ["bench_wrapping"]

@@ -31,7 +31,9 @@ before the fields are sampled and splined.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
+from functools import cache, cached_property
 
 import numpy as np
 
@@ -89,12 +91,63 @@ class Socket:
         return ("socket", content_key(self.vertices, self.faces), self.clip_radius_m)
 
 
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
+class SocketRecipe:
+    """The socket of :meth:`Socket.build` by what it is built from; the mesh is built on first use.
+
+    A wrapper whose fields are in the cache never needs the mesh, only the
+    key, and building it imports matplotlib (its polygon test): 0.2 s of a
+    0.45 s cold start.  The key is the inputs and the source of the code
+    that turns them into the mesh (:data:`_SOCKET_CODE`), so editing that
+    code rebuilds the fields as a change of the mesh's bytes did.
+
+    glenoid : the anatomy's Glenoid; head_radius_m : m; params : ArticularParameters or None
+    """
+
+    glenoid: object
+    head_radius_m: float
+    params: object = None
+
+    __repr__ = summary_repr
+
+    @cached_property
+    def solid(self) -> Socket:
+        return Socket.build(self.glenoid, self.head_radius_m, self.params)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """As :meth:`Socket.signed_distance` (builds the mesh the first time)."""
+        return self.solid.signed_distance(points)
+
+    def key(self) -> tuple:
+        from ..anatomy.articular import ArticularParameters
+
+        g = self.glenoid
+        params = self.params or ArticularParameters()
+        return ("socket recipe", content_key(_socket_code(), g.normal, g.superior, g.anterior, g.rim_outline_m,
+                                             g.bone_center_m, float(g.clearance_m), float(g.mesh_offset_m),
+                                             float(self.head_radius_m), params.key(), SOCKET_BACK_MARGIN_M,
+                                             CLOSED_JOINT_M))
+
+
+@cache
+def _socket_code() -> str:
+    """Source of every function between the recipe's inputs and the socket mesh (digested by the key)."""
+    from ..anatomy import articular as art
+    from ..anatomy.glenoid import Glenoid
+
+    parts = [art.build_articular, art.socket_solid, art._patch, art._extrude, art._orient, Glenoid.outline_2d,
+             art.ArticularParameters.key, Socket.build, Socket.signed_distance, _boundary]
+    return "\n".join(inspect.getsource(f) for f in parts)
+
+
 def articular_solids(anatomy, articular) -> tuple[tuple, tuple]:
     """(humerus solids, scapula solids) united with the bones' fields for ``articular`` (None: none)."""
     if articular is None:
         return (), ()
     cap = getattr(anatomy, "head_cap", None)
-    return ((cap,) if cap is not None else ()), (Socket.build(anatomy.glenoid, anatomy.head_radius_m, articular),)
+    return ((cap,) if cap is not None else ()), (SocketRecipe(glenoid=anatomy.glenoid,
+                                                             head_radius_m=float(anatomy.head_radius_m),
+                                                             params=articular),)
 
 
 def _boundary(tets: np.ndarray) -> np.ndarray:
@@ -106,4 +159,4 @@ def _boundary(tets: np.ndarray) -> np.ndarray:
     return f[counts[inv.ravel()] == 1]
 
 
-__all__ = ["Socket", "articular_solids", "SOCKET_BACK_MARGIN_M", "CLOSED_JOINT_M"]
+__all__ = ["Socket", "SocketRecipe", "articular_solids", "SOCKET_BACK_MARGIN_M", "CLOSED_JOINT_M"]

@@ -399,5 +399,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
+def run() -> None:
+    """The console script (and ``python -m shoulder_drake.cli``): :func:`main`, then a hard exit.
+
+    A finished command has written and moved in its outputs and joined its
+    workers; the exit hooks run as usual, and then the process ends without
+    freeing its objects and modules one by one (Drake's plant and scene
+    graph, numba's compiled code): that teardown took 0.6-0.7 s of a 7 s
+    main job.  An exception from the command (a bug) still ends the normal
+    way, with its traceback.
+    """
+    code = main()
+    import atexit
+    import logging
+
+    getattr(atexit, "_run_exitfuncs", lambda: None)()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run()

@@ -23,6 +23,20 @@ def test_anatomy_json(capsys):
     assert set(d["glenoid"]) >= {"center_m", "normal", "height_m", "width_m"}
 
 
+def test_console_script_exits_with_the_command_code_and_flushes_its_output(tmp_path):
+    """The console entry (``run``: the command, its exit hooks, then a hard exit) loses no output and no code."""
+    import subprocess
+    import sys
+
+    ok = subprocess.run([sys.executable, "-m", "shoulder_drake.cli", "anatomy", "--json"], capture_output=True,
+                        text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    assert len(json.loads(ok.stdout)["muscles"]) == 27  # the whole document arrived
+    bad = subprocess.run([sys.executable, "-m", "shoulder_drake.cli", "paths", "--elevation-deg", "500"],
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "elevation" in bad.stderr
+
+
 def test_anatomy_table(capsys):
     assert main(["anatomy"]) == 0
     out = capsys.readouterr().out

@@ -84,11 +84,14 @@ def test_view_page_renders_in_headless_chromium(tmp_path):
 
         img = matplotlib.image.imread(png)[..., :3]
         assert img.shape[:2] == (600, 800)
-        # Active muscles are drawn orange-red; an empty or unrendered scene has none.
-        orange = (img[..., 0] > 0.8) & (img[..., 1] < 0.7) & (img[..., 2] < 0.35)
+        # Active muscles are drawn orange-red and bone light beige; an empty or unrendered scene has
+        # neither.  Counted right of the legend (lower left, 280 px wide), whose force bar is orange too:
+        # the whole picture passed while the framed scene was an empty default viewer.
+        scene_px = img[:, 300:]
+        orange = (scene_px[..., 0] > 0.8) & (scene_px[..., 1] < 0.7) & (scene_px[..., 2] < 0.35)
         assert orange.sum() > 300, orange.sum()
-        # Bone (light beige) is on the page too.
-        bone = (np.abs(img[..., 0] - 0.88) < 0.08) & (np.abs(img[..., 1] - 0.85) < 0.08) & (img[..., 2] < 0.82)
+        bone = ((np.abs(scene_px[..., 0] - 0.88) < 0.08) & (np.abs(scene_px[..., 1] - 0.85) < 0.08)
+                & (scene_px[..., 2] < 0.82))
         assert bone.sum() > 300, bone.sum()
     finally:
         proc.terminate()
@@ -129,9 +132,8 @@ def test_slider_moves_the_study_and_the_legend_is_on_the_page(anatomy, tmp_path)
         state = json.loads(urllib.request.urlopen(url + "state.json", timeout=30).read())
         assert state["elevation_deg"] == 30.0
         shot = dict(width=900, height=700, chromium=exe, timeout_s=400)  # generous: 2 shared cores
-        # The picture of the scene itself, before and after the slider moves.  (Chromium's virtual time
-        # can run out before an iframe's websocket has delivered the scene, so the scene is shot on
-        # Meshcat's own page; test_view_page_renders_in_headless_chromium shoots the framed page.)
+        # The picture of the scene itself, before and after the slider moves, shot on Meshcat's own page
+        # (test_view_page_renders_in_headless_chromium shoots the framed page).
         a = matplotlib.image.imread(screenshot(view.meshcat.web_url(), tmp_path / "a.png", **shot))[..., :3]
         assert not view.poll()  # the slider has not moved: nothing redrawn
         view.meshcat.SetSliderValue(SLIDER, 90.0)  # move the slider, as a user would in the Controls panel

@@ -50,7 +50,9 @@ def legend_html(view) -> str:
                  f"contact pressure (MPa), 0-{scale_MPa:g}")
     key = "".join(f'<span class="mk"><i style="background:{_hex(rgb)}"></i>{html.escape(name.replace("_", " "))}'
                   f'</span>' for name, _, rgb in view.key)
-    mc = html.escape(view.meshcat.web_url())
+    # 127.0.0.1, not the "localhost" of Meshcat's own URL: headless Chromium loads a localhost frame's page
+    # but its websocket never delivers the scene (the frame stayed an empty default viewer).
+    mc = html.escape(f"http://127.0.0.1:{view.meshcat.port()}")
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>shoulder_drake view</title>
 <style>

@@ -142,6 +142,23 @@ def test_plain_drake_sees_the_hydroelastic_joint(anatomy):
         assert s.HasGradE_M() == compliant_is_M and s.HasGradE_N() == (not compliant_is_M)
 
 
+def test_visual_bones_are_the_bones_the_muscles_wrap_over(anatomy):
+    """As Drake poses them, the visual meshes are the anatomy's bones: the humerus in H, and the scapula in J
+    as the default anatomy warps it (before, the source scapula, up to 13.6 mm from the warped one)."""
+    import trimesh
+
+    _, plant, scene_graph = _plain_plant(SDF / "shoulder.sdf")
+    inspector = scene_graph.model_inspector()
+    assert anatomy.registration.scapula_warp_max_m > 5e-3  # the default warps: the check below means something
+    for bone in ("humerus", "scapula"):
+        body = plant.GetBodyByName(bone)
+        (gid,) = plant.GetVisualGeometriesForBody(body)
+        X = inspector.GetPoseInFrame(gid)
+        mesh = trimesh.load(SDF / "meshes" / f"{bone}.obj", force="mesh", process=False)
+        V = mesh.vertices @ X.rotation().matrix().T + X.translation()
+        assert np.abs(V - getattr(anatomy, bone).vertices).max() < 1e-7, bone
+
+
 def test_model_visualizer_shows_the_proximity_geometry():
     from pydrake.visualization import ModelVisualizer
 

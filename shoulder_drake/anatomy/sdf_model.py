@@ -31,15 +31,14 @@ source's); :meth:`ModelPackage.write` writes it.  The repository's ``sdf/``
 is the package of the default anatomy with intact parameters and default
 options; ``tests/test_sdf.py`` checks it is current.  Regenerate it with
 ``python -m shoulder_drake.anatomy.write_sdf`` (:mod:`.write_sdf`);
-``shoulder-drake export-sdf`` writes any model's package for users.
+``shoulder-drake export-sdf`` writes any model's package for users.  The package's other files
+(``package.xml``, the meshes' README, the OBJ bones) come from :mod:`.sdf_files`.
 """
 
 from __future__ import annotations
 
-import hashlib
 import tempfile
 from dataclasses import dataclass, field, fields
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -47,11 +46,12 @@ from scipy.spatial.transform import Rotation
 
 from .._checks import finite_scalar, positive
 from .._repr import summary_repr
-from .._version import __version__
 from ..errors import InputError, ModelError
 from ..resources import sdf_dir
 from .articular import ArticularModel, ArticularParameters, TetMesh, build_articular
 from .model import Anatomy, load_anatomy
+from .sdf_files import (_BONES, _LICENCE, _MESHES_README, PACKAGE_NAME, _custom_readme, _is_packaged, _obj_bytes,
+                        _sha256, _warped, package_xml)
 
 #: Humerus inertial values.  Mass of the MoBL-ARMS humerus body (Holzbaur
 #: et al. 2005); centre of mass and inertia of a 0.3 m uniform rod along
@@ -61,8 +61,7 @@ HUMERUS_MASS_KG = 2.0
 HUMERUS_COM_M = (0.0, 0.0, -0.15)
 HUMERUS_INERTIA_KGM2 = (0.015, 0.015, 0.0013)
 
-#: Name of the ROS package (``package://shoulder_drake/shoulder.sdf``) and of the model file in it.
-PACKAGE_NAME = "shoulder_drake"
+#: Name of the model file in the package (the package is :data:`.sdf_files.PACKAGE_NAME`).
 MODEL_FILE = "shoulder.sdf"
 #: m, default resolution hint of the rigid head sphere's surface mesh (Drake tessellates it): the
 #: contact surface is that mesh clipped by the cartilage tetrahedra, so it sets a contact evaluation's cost.
@@ -74,29 +73,10 @@ HEAD, CARTILAGE, LABRUM = "head", "glenoid_cartilage", "labrum"
 #: Name of the socket frame G in the model (on the scapula; x the glenoid normal, y anterior, z superior).
 GLENOID_FRAME = "glenoid"
 
-_MESHES_README = "meshes/README.md"
-_LICENCE, _BONES = "meshes/LICENSE-Apache-2.0.txt", ("scapula", "humerus")
-
-
 def _pose(R: np.ndarray, p: np.ndarray) -> str:
     # SDFormat <pose> is x y z roll pitch yaw with R = Rz(yaw) Ry(pitch) Rx(roll).
     rpy = Rotation.from_matrix(R).as_euler("xyz")
     return " ".join(f"{v:.9f}" for v in (*p, *rpy))
-
-
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-@lru_cache(maxsize=None)
-def _packaged_bone_sha256(bone: str, folder: Path) -> str:
-    return hashlib.sha256((folder / "meshes" / f"{bone}.stl").read_bytes()).hexdigest()
-
-
-def _is_packaged(anatomy: Anatomy, bone: str) -> bool:
-    """The anatomy's bone mesh is the packaged MyoSuite one (same content)."""
-    path = sdf_dir() / "meshes" / f"{bone}.stl"
-    return path.is_file() and getattr(anatomy, bone).sha256 == _packaged_bone_sha256(bone, sdf_dir())
 
 
 def _parameters_note(params: ArticularParameters) -> str:
@@ -270,58 +250,10 @@ def sdf_text(anatomy: Anatomy, articular: ArticularModel | None = None, *,
 """
 
 
-_DESCRIPTION = ("Glenohumeral joint model of shoulder_drake: scapula, humerus, their meshes and the hydroelastic "
-                "joint contact.")
-
-
-def package_xml() -> str:
-    """``package.xml`` of a model package (ROS format 2, package ``shoulder_drake``)."""
-    return f"""<?xml version="1.0"?>
-<package format="2">
-  <name>{PACKAGE_NAME}</name>
-  <version>{__version__}</version>
-  <description>{_DESCRIPTION}</description>
-  <maintainer email="shoulder-drake@users.noreply.invalid">shoulder_drake developers</maintainer>
-  <license>Apache-2.0 (meshes, see meshes/README.md); model files: same as the package</license>
-</package>
-"""
-
-
 def _vtk_bytes(art: ArticularModel) -> dict[str, bytes]:
     meshes = [m for m in (art.cartilage, art.labrum) if m is not None]
     with tempfile.TemporaryDirectory(prefix="shoulder_drake_vtk_") as tmp:
         return {m.name: m.write_vtk(Path(tmp) / f"{m.name}.vtk").read_bytes() for m in meshes}
-
-
-def _licence_section() -> str:
-    """The "Source and licence" section of the packaged meshes' README (the MyoSuite attribution)."""
-    text = (sdf_dir() / _MESHES_README).read_text(encoding="utf-8")
-    start = text.find("## Source and licence")
-    if start < 0:
-        raise ModelError(f"{sdf_dir() / _MESHES_README} has no 'Source and licence' section; reinstall the package.")
-    end = text.find("\n## ", start + 1)
-    return text[start:end if end >= 0 else len(text)].rstrip() + "\n"
-
-
-def _custom_readme(anatomy: Anatomy, packaged: dict[str, bool]) -> str:
-    lines = ["# Meshes of this model package", "",
-             (f"Written by shoulder_drake {__version__} for anatomy `{anatomy.identifier}` "
-              "(`shoulder-drake export-sdf` or a what-if of the contact plant)."), "",
-             "| file | what | source |", "|---|---|---|"]
-    for b in _BONES:
-        bone = getattr(anatomy, b)
-        src = ("the packaged MyoSuite mesh (licence below)" if packaged[b] else
-               f"the user's file `{Path(bone.source).name}` (SHA-256 {bone.sha256}); its licence is that file's")
-        what = ("warped as the anatomy warps it (`shoulder_drake.anatomy.warp`)" if b == "scapula" and _warped(anatomy)
-                else "geometry unchanged")
-        lines.append(f"| `{b}.obj` | {b}, converted to OBJ ({what}), posed in `shoulder.sdf` | {src} |")
-    lines.append("| `glenoid_cartilage.vtk`, `labrum.vtk` | tetrahedral meshes of the articular geometry, in J (m) | "
-                 "generated by shoulder_drake (`shoulder_drake.anatomy.articular`) from this anatomy with the "
-                 "parameters named in the header of `shoulder.sdf` |")
-    text = "\n".join(lines) + "\n"
-    if any(packaged.values()):
-        text += "\n" + _licence_section()
-    return text
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -384,35 +316,6 @@ class ModelPackage:
             return all((folder / rel).read_bytes() == self.texts[rel] for rel in (MODEL_FILE, "package.xml"))
         except OSError:
             return False
-
-
-def _obj_bytes(anatomy: Anatomy, bone: str) -> bytes:
-    """The bone's source mesh as OBJ (checked against the anatomy's recorded SHA-256)."""
-    import trimesh
-
-    mesh = getattr(anatomy, bone)
-    src = Path(mesh.source)
-    try:
-        data = src.read_bytes()
-    except OSError as exc:
-        raise ModelError(f"the {bone} mesh {str(src)!r} of anatomy {anatomy.identifier} cannot be read: "
-                         f"{exc.strerror or exc}.") from None
-    if _sha256(data) != mesh.sha256:
-        raise ModelError(f"the {bone} mesh {str(src)!r} changed since anatomy {anatomy.identifier} was loaded; "
-                         "load the anatomy again.")
-    if bone == "scapula" and _warped(anatomy):
-        # The anatomy wraps over and attaches to the warped scapula: the visual is that mesh, taken back
-        # into the source mesh's frame so the registration pose of the model file still places it.
-        reg = anatomy.registration
-        V_mesh = mesh.vertices @ reg.R_J_scapula_mesh + reg.p_scapula_mesh_joint_center
-        text = trimesh.Trimesh(vertices=V_mesh, faces=mesh.faces, process=False).export(file_type="obj")
-    else:
-        text = trimesh.load(src, force="mesh").export(file_type="obj")
-    return text.encode() if isinstance(text, str) else bytes(text)
-
-
-def _warped(anatomy: Anatomy) -> bool:
-    return anatomy.registration.scapula_warp_max_m > 0
 
 
 def model_package(anatomy: Anatomy, params: ArticularParameters | None = None, *,

@@ -112,3 +112,29 @@ def test_span_ends_match_their_definition(seed, counts, nb):
         exit_ = sh if sh > hum else hum
         assert (e[j], at_sheath[j]) == (exit_, sh > hum)
         assert q[j] == next((i + 1 for i in range(exit_, n) if t[i].any()), n + 1)
+
+
+def test_a_cycle_the_flip_test_misses_is_broken(anatomy):
+    """ISP3 stepped from 30 to 45 deg internal rotation at the side: its steps went round a 17-step cycle
+    (unjudged steps that did not turn back, the trust radius doubling after each judged one) and it was
+    "not converged" after 300 iterations, 0.28 mm from the path solved from rest.  Both solvers now
+    judge every step of a segment still moving after ``_STRICT_ITERATIONS`` that has had one rejected."""
+    w = Wrapper(anatomy)
+    idx = [w.ids.index("ISP3")]
+    R30, R45 = sd.Pose(0.0, 0.0, np.radians(30.0)).R_JH, sd.Pose(0.0, 0.0, np.radians(45.0)).R_JH
+    s30 = w.continuation(idx, R30)[0].result
+    warm = w.continuation(idx, R45, X_start=s30.nodes, R_start=R30)[0].result
+    cold = w.continuation(idx, R45)[0].result
+    assert warm.converged.all() and cold.converged.all()
+    # The same string (a cycle-broken stop can sit a few um along it: same length).
+    chain, A, B, bodies, holes, tunnels = w.problem(idx, R45)
+    assert np.abs(warm.nodes - cold.nodes).max() < 1e-5
+    assert np.allclose(_lengths(chain, A, B, warm.nodes), _lengths(chain, A, B, cold.nodes), atol=1e-7, rtol=0)
+    # The reference solver, from the compiled one's last warm start.
+    R42 = sd.Pose(0.0, 0.0, np.radians(42.0)).R_JH
+    s42 = w.continuation(idx, R42, X_start=s30.nodes, R_start=R30)[0].result
+    X0 = w.carry(idx, s42.nodes, R42, R45, s42.phi)
+    evs, tubes = _evaluators(bodies, tunnels)
+    ref = solve_strings(chain, X0, A, B, evs, w.options.solver, holes, tubes)
+    assert ref.converged.all() and np.abs(ref.nodes - cold.nodes).max() < 1e-5
+    assert np.allclose(_lengths(chain, A, B, ref.nodes), _lengths(chain, A, B, cold.nodes), atol=1e-7, rtol=0)

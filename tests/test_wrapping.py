@@ -287,14 +287,15 @@ def test_route_transition_finds_small_hops_and_spares_smooth_lengths(ma0, rate, 
     assert not route_transition(ma, hopped, L0, h, 2e-3, 5e-5, 1.0)[0]  # what the check missed before
 
 
-def test_identity_check_flags_a_route_jump(anatomy):
-    """Swept from 35 deg in 5 deg steps of internal rotation, ISP1 slides off the head onto the neck
-    within +-0.2 deg of 50 and 55 deg (8-14 mm apparent error): the check flags it."""
+def test_infraspinatus_keeps_its_route_in_internal_rotation(anatomy):
+    """Swept from 35 deg in 5 deg steps of internal rotation, ISP1 used to 'slide off the head onto the
+    neck' near 50 deg (an 8-14 mm apparent error, flagged as a route transition): it was a solver cycle
+    that ran to the iteration limit, not a route.  With the cycle broken (session 12) the identity holds
+    at every pose and nothing is flagged.  (The flag itself: the route_transition property test above.)"""
     poses = [sd.Pose.from_degrees(0, 0, g) for g in range(35, 56, 5)]
     check = sd.moment_arm_identity(anatomy, poses, axis="axial_rotation", muscles=["ISP1", "SSP1"])
-    assert check.transition[3, 0] and not check.transition[:3, 0].any() and not check.transition[:, 1].any()
-    assert abs(check.error_m[3, 0]) > 5e-3  # what an unflagged check would have reported
-    assert check.worst()[0] < 1e-3
+    assert not check.transition.any(), check.transitions()
+    assert np.abs(check.error_m).max() < 1e-3
 
 
 def test_published_roles_at_low_elevation(anatomy):

@@ -30,7 +30,7 @@ from ._string_kernel import inner_qp  # noqa: E402
 
 # The reference's constants (numba freezes them at compile time).
 from ..anatomy.sheaths import FUNNEL_REACH  # noqa: E402
-from .solver import (_CYCLE_FLIPS, _MERIT_RTOL, _MERIT_SLACK, _MERIT_WEIGHT, _REVERSAL_COS,  # noqa: E402
+from .solver import (_CYCLE_FLIPS, _STRICT_ITERATIONS, _MERIT_RTOL, _MERIT_SLACK, _MERIT_WEIGHT, _REVERSAL_COS,  # noqa: E402
                      _STALL_STEP_TOLS)
 
 
@@ -357,7 +357,8 @@ def solve_loop(X, A, B, first, last, seg, K, coeffs, f_origin, f_spacing, f_outs
             if moving[k]:
                 flips[k] = flips[k] + 1 if rev else 0
             tiny = seg_max[k] * scale[k] < tol
-            ok[k] = flips[k] < _CYCLE_FLIPS or tiny or not moving[k]
+            strict = cut[k] and it >= _STRICT_ITERATIONS
+            ok[k] = (flips[k] < _CYCLE_FLIPS and not strict) or tiny or not moving[k]
             need[k] = moving[k] and not tiny and (flips[k] >= _CYCLE_FLIPS or cut[k])
             settled[k] = False
             any_need = any_need or need[k]

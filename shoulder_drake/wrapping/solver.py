@@ -319,7 +319,10 @@ def solve_strings(
         reverses = dot < -_REVERSAL_COS * np.sqrt(prev2 * now2)
         flips = np.where(reverses & moving, flips + 1, np.where(moving, 0, flips))
         tiny = seg_max * scale < tol
-        ok = (flips < _CYCLE_FLIPS) | tiny | ~moving
+        # After _STRICT_ITERATIONS, a segment that has had a step rejected has every step judged (a cycle
+        # the flip test misses would go round until max_iterations).
+        strict = cut & (it >= _STRICT_ITERATIONS)
+        ok = ((flips < _CYCLE_FLIPS) & ~strict) | tiny | ~moving
         need = moving & ~tiny & ((flips >= _CYCLE_FLIPS) | cut)  # the merit only where a step is judged
         settled = np.zeros(K, bool)
         if need.any():
@@ -366,6 +369,10 @@ _MERIT_SLACK = 1e-15
 _REVERSAL_COS = 0.5
 #: ... and this many turns in a row are a cycle, whose steps are then judged by the merit.
 _CYCLE_FLIPS = 3
+#: Iterations after which a segment that has had a step rejected has every step judged by the merit (ISP3
+#: at 45 deg internal rotation went round a 17-step cycle until the 300th iteration; judging every step
+#: from the first rejection on slows segments that converge anyway: DEL5's median 26 -> 110 iterations).
+_STRICT_ITERATIONS = 100
 #: Relative merit decrease per step below which a slowly moving segment counts as settled ...
 _MERIT_RTOL = 1e-9
 #: ... if its full QP step is also below this many stopping tolerances (10 um).

@@ -194,7 +194,8 @@ def main(argv=None) -> int:
                "t8_sources": sorted({r.source for r in read_t8()}),
                "digitised_from": "Hik & Ackland 2019, J Anat (re-plots of the primaries, 15 deg steps, about +-1 mm)",
                "curve_step_deg": args.step_deg, "version": sd.__version__,
-               "model": ("bare: load_anatomy(warp_scapula=False), WrapOptions(articular=None, sheaths=False, origin_clearance_m=5e-3)"
+               "model": ("bare: load_anatomy(warp_scapula=False), "
+                         "WrapOptions(articular=None, sheaths=False, origin_clearance_m=5e-3)"
                          if args.bare else "default: the one joint (warped scapula, articular obstacles, sheaths)"),
                **check.summary()}
     (args.out / "moment_arm_bands_summary.json").write_text(dumps(summary) + "\n")

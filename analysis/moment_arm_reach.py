@@ -63,7 +63,8 @@ def main(argv=None) -> int:
     print("| plane | muscle | angle | model mm | band edge mm | straight share | insertion reach mm |")
     print("|---|---|---|---|---|---|---|")
     for x in rows:
-        print(f"| {x['plane']} | {x['muscle']} | {x['angle_deg']}° | {x['model_mm']:+.1f} | {x['band_edge_mm']:+.1f} | "
+        print(f"| {x['plane']} | {x['muscle']} | {x['angle_deg']}° | {x['model_mm']:+.1f} | "
+              f"{x['band_edge_mm']:+.1f} | "
               f"{x['straight_share']:.2f} | {x['insertion_reach_mm']:.1f}{'' if x['reachable'] else ' (short)'} |")
     return 0
 

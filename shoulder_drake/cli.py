@@ -19,7 +19,8 @@ from . import _log
 from ._cli_export import add_export_opensim, add_vtk_arg, check_vtk, vtk_equilibrium, vtk_paths, vtk_study
 from ._cli_args import (
     _add_anatomy_args, _add_common, _add_load_args, _add_method_args, _add_pose_args, _add_what_if_args, _anatomy,
-    _articular, _articular_of, _elevations, _finite, _hand_load, _load_from_args, _numbers, _Parser, _pose, _pose_deg, _print_json,
+    _articular, _articular_of, _elevations, _finite, _hand_load, _load_from_args, _numbers, _Parser, _pose,
+    _pose_deg, _print_json,
 )
 from .errors import InputError, ShoulderDrakeError
 

@@ -27,7 +27,7 @@ def _sha256(data: bytes) -> str:
 
 @lru_cache(maxsize=None)
 def _packaged_bone_sha256(bone: str, folder: Path) -> str:
-    return hashlib.sha256((folder / "meshes" / f"{bone}.stl").read_bytes()).hexdigest()
+    return _sha256((folder / "meshes" / f"{bone}.stl").read_bytes())
 
 
 def _is_packaged(anatomy: Anatomy, bone: str) -> bool:

@@ -30,8 +30,8 @@ from ._string_kernel import inner_qp  # noqa: E402
 
 # The reference's constants (numba freezes them at compile time).
 from ..anatomy.sheaths import FUNNEL_REACH  # noqa: E402
-from .solver import (_CYCLE_FLIPS, _STRICT_ITERATIONS, _MERIT_RTOL, _MERIT_SLACK, _MERIT_WEIGHT, _REVERSAL_COS,  # noqa: E402
-                     _STALL_STEP_TOLS)
+from .solver import (_CYCLE_FLIPS, _MERIT_RTOL, _MERIT_SLACK, _MERIT_WEIGHT, _REVERSAL_COS,  # noqa: E402
+                     _STALL_STEP_TOLS, _STRICT_ITERATIONS)
 
 
 @njit(cache=True)

@@ -65,8 +65,10 @@ def solve_fields(chain: Chain, X0: np.ndarray, A: np.ndarray, B: np.ndarray, bod
     Parameters and result as :func:`.solver.solve_strings`, with ``bodies``
     given as :class:`FieldBody` and ``tunnels`` as :class:`Tunnel`.
     """
+    from . import _warm
     from ._solve_kernel import solve_loop
 
+    _warm.wait()
     K = len(chain.counts)
     X = np.array(X0, dtype=float, order="C")
     coeffs = tuple(b.field.coeffs for b in bodies)

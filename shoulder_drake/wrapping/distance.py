@@ -119,8 +119,10 @@ class DistanceField:
         phi : (m,) float, m
         grad : (m, 3) float (unit-ish normal, pointing outward)
         """
+        from . import _warm
         from ._field_kernel import evaluate_field
 
+        _warm.wait()
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
         return evaluate_field(self.coeffs, self.origin, float(self.spacing), self.outside_phi, p)
 
@@ -226,13 +228,33 @@ def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarra
         if regions:
             phi = csg_difference(phi, regions_signed_distance(regions, q))
         for sol in solids:  # union with the articular solids (exact signed distances)
-            phi = np.minimum(phi, sol.signed_distance(q))
+            phi = _union(phi, sol, q)
         out[s:s + chunk] = phi
     if check and far and ambiguous / far > MAX_AMBIGUOUS_FRACTION:
         raise ModelError(
             f"the {bone.name} mesh ({bone.source}) has holes large enough to make inside/outside "
             f"unreliable: {100 * ambiguous / far:.1f} % of points 2 mm or more from its surface have an "
             "ambiguous winding number (allowed 1 %). Close the holes or use a more complete mesh.")
+    return out
+
+
+def _union(phi: np.ndarray, solid, q: np.ndarray) -> np.ndarray:
+    """``min(phi, solid.signed_distance(q))``, the solid evaluated only where it can be the nearer.
+
+    A solid with a ``bounding_ball()`` (centre c, radius r) is at least
+    ``|q - c| - r`` away: where that bound is positive and not below ``phi``
+    the minimum is ``phi`` whatever the solid's distance, so the same numbers
+    come out (the socket's exact distance was a fifth of the scapula field's build).
+    """
+    ball = getattr(solid, "bounding_ball", None)
+    if ball is None:
+        return np.minimum(phi, solid.signed_distance(q))
+    c, r = ball()
+    bound = np.linalg.norm(q - c, axis=1) - r
+    near = (bound <= 0) | (bound < phi)
+    out = np.array(phi, dtype=float)
+    if near.any():
+        out[near] = np.minimum(out[near], solid.signed_distance(q[near]))
     return out
 
 

@@ -87,6 +87,12 @@ class Socket:
             return d
         return np.maximum(d, self.clip_radius_m - np.linalg.norm(q, axis=1))  # CSG intersection with |x| >= clip
 
+    def bounding_ball(self) -> tuple[np.ndarray, float]:
+        """(centre (3,), radius) of a ball holding the surface, m: the signed distance is at least
+        ``|x - centre| - radius`` (what lets a field build skip points far from the socket)."""
+        c = self.vertices.mean(axis=0)
+        return c, float(np.linalg.norm(self.vertices - c, axis=1).max())
+
     def key(self) -> tuple:
         return ("socket", content_key(self.vertices, self.faces), self.clip_radius_m)
 
@@ -117,6 +123,10 @@ class SocketRecipe:
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
         """As :meth:`Socket.signed_distance` (builds the mesh the first time)."""
         return self.solid.signed_distance(points)
+
+    def bounding_ball(self) -> tuple[np.ndarray, float]:
+        """As :meth:`Socket.bounding_ball`."""
+        return self.solid.bounding_ball()
 
     def key(self) -> tuple:
         from ..anatomy.articular import ArticularParameters

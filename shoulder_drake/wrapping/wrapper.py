@@ -42,6 +42,7 @@ from .._checks import id_list
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
 from ..errors import InputError
+from . import _warm
 from .exits import exit_lines, span_ends
 from .obstacles import articular_solids
 from .distance import DistanceField, build_field
@@ -91,19 +92,17 @@ class Wrapper:
     origin_holes : (K, 3) float, m
         Scapular origins (NaN rows for others): centres of the clearance balls.
     insertion_holes : (K, 3) float, m
-        Insertions (in H) that lie inside the humerus's articular solid, the head cap (NaN rows for
-        others): a ball of ``INSERTION_CLEARANCE_M`` around each is cut from the humerus body for its
-        segment.  The cuff inserts on the tuberosities next to the articular margin, where the fitted
-        sphere's taper can stand up to 2.2 mm proud of the bone (SSP1-2, SSC1-2 on the default
-        humerus); a string cannot start inside an obstacle.
-    counts : (K,) int
-        Interior nodes of each segment.
+        Insertions (in H) inside the humerus's head cap (NaN rows for others): a ball of
+        ``INSERTION_CLEARANCE_M`` around each is cut from the humerus for its segment (the cap's taper
+        stands up to 2.2 mm proud of the tuberosities at SSP1-2 and SSC1-2; a string cannot start inside).
+    counts : (K,) int, interior nodes of each segment
     """
 
     def __init__(self, anatomy: Anatomy, options: WrapOptions | None = None, use_cache: bool = True):
         self.anatomy = anatomy
         self.options = options or WrapOptions()
         self.use_cache = use_cache
+        _warm.start()  # a first run compiles the kernels beside the field build (see _warm)
         h_solids, s_solids = articular_solids(anatomy, self.options.articular)
         self.fields: tuple[DistanceField, DistanceField] = (
             build_field(anatomy.humerus, (), use_cache=use_cache, solids=h_solids),
@@ -377,6 +376,7 @@ class Wrapper:
         iterations : (K,) int
         """
         chain, A, B, res = solved
+        _warm.wait()
         axes = pose.motion_axes.matrix
         K, counts, start = len(idx), chain.counts, chain.start
         # All polylines in one array (segment j at rows start[j] + 2 j ...: insertion, nodes, origin), so the

@@ -1,0 +1,94 @@
+"""The wrapping kernels compiled beside the field build on a first run (shoulder_drake.wrapping._warm)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from shoulder_drake.wrapping import _warm
+
+
+@pytest.fixture
+def fresh(monkeypatch, tmp_path):
+    """_warm's module state reset and numba's cache folder pointed at an empty folder (this process only)."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(_warm, "_PENDING", None)
+    monkeypatch.setattr(_warm, "_READY", False)
+    return tmp_path
+
+
+def test_marker_lives_in_numba_cache_and_names_the_sources(fresh):
+    m = _warm.marker()
+    assert m.parent == fresh and m.name.startswith("wrapping_kernels_") and m.suffix == ".ready"
+    assert not _warm.compiled()
+    m.write_text("x")
+    assert _warm.compiled()
+
+
+def test_marker_changes_with_a_kernel_source(fresh, monkeypatch):
+    """A kernel module edited (size / modification time, what numba checks) is not 'compiled'."""
+    before = _warm.marker()
+    monkeypatch.setattr(_warm, "KERNEL_MODULES", _warm.KERNEL_MODULES + ("solver",))
+    assert _warm.marker() != before
+
+
+def test_start_does_nothing_when_compiled(fresh):
+    _warm.marker().write_text("x")
+    assert _warm.start() is False
+    assert _warm._PENDING is None and _warm._READY
+    _warm.wait()  # nothing to wait for
+
+
+def test_a_forked_child_waits_for_the_marker(fresh, monkeypatch):
+    """In a process that did not start the compile (pool workers), wait() polls the marker while the compile
+    process lives, and returns when it appears."""
+
+    class Proc:
+        pid = os.getpid()  # "alive"
+
+    monkeypatch.setattr(_warm, "_PENDING", (-1, Proc()))
+    threading.Timer(0.3, lambda: _warm.marker().write_text("x")).start()
+    t0 = time.perf_counter()
+    _warm.wait()
+    assert 0.25 < time.perf_counter() - t0 < 5.0
+    _warm.wait()  # once only: later calls return at once
+
+
+def test_a_dead_compile_process_is_not_waited_for(fresh, monkeypatch):
+    class Proc:
+        pid = 2 ** 22 + 12345  # above the default pid_max: no such process
+
+    monkeypatch.setattr(_warm, "_PENDING", (-1, Proc()))
+    t0 = time.perf_counter()
+    _warm.wait()
+    assert time.perf_counter() - t0 < 1.0 and not _warm.compiled()
+
+
+_REAL_WRAP = """
+import numpy as np, shoulder_drake as sd
+from shoulder_drake.wrapping import _warm, _solve_kernel, _field_kernel, exits
+assert _warm.compiled(), "no marker after the compile process"
+assert _warm.start() is False
+sd.wrap_many(sd.load_anatomy(), [sd.Pose(0.0, np.radians(e), 0.0) for e in (0.0, 40.0)])
+kernels = (_solve_kernel.solve_loop, _field_kernel.evaluate_field, exits.exit_lines, exits.span_ends)
+print(sum(sum(k.stats.cache_misses.values()) for k in kernels), sum(sum(k.stats.cache_hits.values()) for k in kernels))
+"""
+
+
+@pytest.mark.slow
+def test_warm_up_compiles_what_a_real_wrap_calls(tmp_path, anatomy):
+    """After the compile process (in an empty numba cache), a real wrap loads every kernel from the cache and
+    compiles nothing: the warm-up passes the wrapper's argument types.  (~20 s: one full compile.)"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    r = subprocess.run([sys.executable, "-c", "from shoulder_drake.wrapping import _warm\n"
+                        "assert _warm.start()\n_warm.wait()"], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-c", _REAL_WRAP], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    misses, hits = map(int, r.stdout.split()[-2:])
+    assert (misses, hits) == (0, 4), r.stdout

@@ -79,9 +79,9 @@ def _note(ax, x: float, y: float, text: str, va: str) -> None:
 #: The figures, in the order they are written.
 FIGURES = ("fig36_moment_arms.png", "fig37_muscle_forces.png", "fig38_joint_reaction.png", "fig39_translations.png",
            "fig40_rc_supplement.png")
-#: How the figures are shared out over two processes (about 1.9 s of drawing each: Fig. 37 1.6 s,
-#: Fig. 36 1.2 s, the others 0.2-0.45 s).
-_SHARES = ((FIGURES[1], FIGURES[2]), (FIGURES[0], FIGURES[3], FIGURES[4]))
+#: How the figures are shared out over two processes, by their drawing times (session 13, main job, median
+#: of 4: Fig. 36 0.82 s, Fig. 37 0.55 s, Figs. 38-40 0.12, 0.18, 0.09 s): 0.91 s and 0.85 s (was 1.09 and 0.67).
+_SHARES = ((FIGURES[0], FIGURES[4]), (FIGURES[1], FIGURES[2], FIGURES[3]))
 #: Fixed margins (figure fractions): what ``tight_layout`` found for the main job, padded by about
 #: 1 % for longer tick labels.  ``tight_layout`` measured every tick label and title once more
 #: and left a layout placeholder that made ``savefig`` draw the figure twice: half the drawing time.

@@ -87,6 +87,17 @@ def test_equilibrium_balances_the_load(plant):
     assert e.contact_area_m2 > 0 and e.peak_pressure_Pa >= e.mean_pressure_Pa > 0
     warm = solve_equilibrium(plant, np.eye(3), F * 1.01, p0=e.translation_J_m, J0=e.jacobian)
     assert warm.status == "converged" and warm.evaluations < e.evaluations
+    # The contact force at the warm start, known from the solve it came from, stands in for evaluating it:
+    # the same solve, bit for bit, one evaluation fewer.
+    known = solve_equilibrium(plant, np.eye(3), F * 1.01, p0=e.translation_J_m, J0=e.jacobian,
+                              contact0_J_N=e.contact_force_J_N)
+    assert known.evaluations == warm.evaluations - 1
+    for name in ("translation_J_m", "contact_force_J_N", "residual_N", "contact_area_m2", "peak_pressure_Pa"):
+        assert np.array_equal(getattr(known, name), getattr(warm, name)), name
+    # A start that already balances is still evaluated once (its contact details are the result's).
+    again = solve_equilibrium(plant, np.eye(3), F, p0=e.translation_J_m, J0=e.jacobian,
+                              contact0_J_N=e.contact_force_J_N)
+    assert again.evaluations == 1 and again.contact_area_m2 == e.contact_area_m2
 
 
 def test_batched_equilibria_balance_reuse_and_ignore_the_process_count(plant):

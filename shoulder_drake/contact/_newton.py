@@ -94,6 +94,10 @@ def _limit(dx: np.ndarray, limits: Sequence[tuple[slice, float]]) -> np.ndarray:
     return dx
 
 
+#: The ``aux`` of a start whose residual the caller gave (``r0``): evaluated if the result needs it.
+_NOT_EVALUATED = object()
+
+
 def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[np.ndarray], bool],
                    max_iterations: int, jacobian: np.ndarray | None = None,
                    fd_steps: Sequence[float] | np.ndarray | None = None,
@@ -101,7 +105,7 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
                    linear: str = "solve", singular_step: Callable[[np.ndarray], np.ndarray] | None = None,
                    backtrack: Backtrack | None = None,
                    stop: Callable[[np.ndarray, Any], str | None] | None = None,
-                   check_last: bool = True) -> NewtonResult:
+                   check_last: bool = True, r0: np.ndarray | None = None) -> NewtonResult:
     """Solve r(x) = 0 by Newton steps on a Broyden-updated Jacobian.
 
     Parameters
@@ -121,6 +125,9 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
     stop : (x, aux) -> reason or None, checked after each step (e.g. the head left the socket)
     check_last : test convergence once more after the last step (otherwise a run that
         used every step reports ``max_iterations`` whatever its last residual)
+    r0 : (m,) the residual at ``x0`` when the caller knows it (a warm start from an earlier solve of
+        the same function): saves that evaluation; ``x0`` is evaluated after all if the result needs
+        its ``aux`` (a start that already passes)
 
     Returns
     -------
@@ -144,10 +151,13 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
             return bool(np.isfinite(np.linalg.norm(r)) and converged(r))
 
     x = np.array(x0, float)
-    r, aux = evaluate(x)
+    r, aux = evaluate(x) if r0 is None else (np.array(r0, float), _NOT_EVALUATED)
     J = None if jacobian is None else np.array(jacobian, float)
 
     def result(steps: int, ok: bool, why: str) -> NewtonResult:
+        nonlocal r, aux
+        if aux is _NOT_EVALUATED:  # r0 stood in for the start's evaluation, and the result is at the start
+            r, aux = evaluate(x)
         return NewtonResult(x=x, r=r, J=J, aux=aux, iterations=steps, evaluations=evaluations, converged=ok, why=why)
 
     if not np.all(np.isfinite(r)):

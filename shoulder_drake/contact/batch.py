@@ -34,17 +34,18 @@ RTOL = 1e-4
 def _solve_chain(state, job) -> list[tuple[Equilibrium, float]]:
     cp, R_JH = state
     solved: dict[bytes, Equilibrium] = {}
-    seats: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (force, translation, Jacobian)
+    # (force, translation, Jacobian, contact force there: the start's residual, one evaluation fewer)
+    seats: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     out = []
     for F in job:
         t0 = time.perf_counter()
         eq = solved.get(F.tobytes())
         if eq is None:
-            near = min(seats, key=lambda c: float(np.linalg.norm(c[0] - F)), default=(None, None, None))
-            eq = solve_equilibrium(cp, R_JH, F, p0=near[1], J0=near[2], rtol=RTOL)
+            near = min(seats, key=lambda c: float(np.linalg.norm(c[0] - F)), default=(None,) * 4)
+            eq = solve_equilibrium(cp, R_JH, F, p0=near[1], J0=near[2], rtol=RTOL, contact0_J_N=near[3])
             solved[F.tobytes()] = eq
             if eq.status == SEATED:
-                seats.append((F.copy(), eq.translation_J_m, eq.jacobian))
+                seats.append((F.copy(), eq.translation_J_m, eq.jacobian, eq.contact_force_J_N))
         out.append((eq, time.perf_counter() - t0))
     return out
 

@@ -191,7 +191,7 @@ def _unseated(r: np.ndarray, F_app: np.ndarray, n: np.ndarray) -> str:
 def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarray, *, p0: np.ndarray | None = None,
                       J0: np.ndarray | None = None, max_iterations: int = 40, max_translation_m: float = 8e-3,
                       fd_step_m: float = 5e-6, max_step_m: float = 2.5e-4, details: bool = True,
-                      rtol: float = 1e-3) -> Equilibrium:
+                      rtol: float = 1e-3, contact0_J_N: np.ndarray | None = None) -> Equilibrium:
     """Find the head translation at which contact balances ``F_applied_J``.
 
     Parameters
@@ -207,6 +207,8 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
     max_step_m : m, longest Newton step
     details : compute the contact area, pressures and centre of pressure (else NaN)
     rtol : converged when the unbalanced force is at most ``rtol`` x |F_applied| (or 0.01 N)
+    contact0_J_N : (3,) N, the contact force on the humerus at ``p0`` with this ``R_JH`` (the
+        ``contact_force_J_N`` of the solve ``p0`` came from), if known: it saves evaluating the start
 
     Returns
     -------
@@ -237,7 +239,8 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
         converged=lambda r: np.linalg.norm(r) <= tol, max_iterations=max_iterations,
         jacobian=None if J0 is None else finite_array("J0", J0, (3, 3)), fd_steps=(fd_step_m,) * 3,
         step_limits=max_step_m, singular_step=lambda r: -r / scale * 1e-4, backtrack=_BACKTRACK,
-        stop=left_socket, check_last=True)
+        stop=left_socket, check_last=True,
+        r0=None if contact0_J_N is None or p0 is None else finite_array("contact0_J_N", contact0_J_N, (3,)) + F_app)
     F, infos = res.aux
     if res.converged:
         status = SEATED

@@ -197,13 +197,14 @@ def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_C
     d = _direction(cp, angle)
     lo, hi = 0.0, 1.5
     seed = solve_equilibrium(cp, np.eye(3), -C * n, details=False)
-    p0, J0 = seed.translation_J_m, seed.jacobian
+    p0, J0, F0 = seed.translation_J_m, seed.jacobian, seed.contact_force_J_N
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = solve_equilibrium(cp, np.eye(3), -C * n + mid * C * d, p0=p0, J0=J0, details=False,
-                              max_translation_m=max_translation_m, max_iterations=60)
+                              max_translation_m=max_translation_m, max_iterations=60,
+                              contact0_J_N=F0 if np.all(np.isfinite(F0)) else None)
         if e.status == SEATED:
-            lo, p0, J0 = mid, e.translation_J_m, e.jacobian
+            lo, p0, J0, F0 = mid, e.translation_J_m, e.jacobian, e.contact_force_J_N
         else:
             hi = mid
     return lo

@@ -69,6 +69,20 @@ def test_a_dead_compile_process_is_not_waited_for(fresh, monkeypatch):
     assert time.perf_counter() - t0 < 1.0 and not _warm.compiled()
 
 
+@pytest.mark.skipif(not os.path.exists("/proc/self/stat") or not hasattr(os, "fork"), reason="Linux /proc")
+def test_an_exited_compile_process_is_not_alive_before_it_is_reaped():
+    """A compile that failed is a zombie until its starter reaps it: the pollers must not wait for it."""
+    pid = os.fork()
+    if pid == 0:  # the child exits at once
+        os._exit(0)
+    try:
+        time.sleep(0.2)
+        assert not _warm._alive(pid)
+        assert _warm._alive(os.getpid())
+    finally:
+        os.waitpid(pid, 0)
+
+
 _REAL_WRAP = """
 import numpy as np, shoulder_drake as sd
 from shoulder_drake.wrapping import _warm, _solve_kernel, _field_kernel, exits

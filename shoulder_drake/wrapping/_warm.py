@@ -115,8 +115,15 @@ def wait() -> None:
 
 
 def _alive(pid: int | None) -> bool:
+    """The process exists and has not exited (a compile that failed is a zombie until its starter reaps it,
+    which a starter waiting on its pool's workers does not do)."""
     if pid is None:
         return False
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        pass  # no /proc here, or no such process
     try:
         os.kill(pid, 0)
     except OSError:

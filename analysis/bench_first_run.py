@@ -5,8 +5,8 @@
   the distance fields are built and the kernels compiled);
 * ``main_job_s``: the main job as a user runs it, ``shoulder-drake elevation --out D``, with the
   same empty folders (the stability table is computed too), its whole process;
-* ``main_job_user_cpu_s``: that process's CPU time with its children's: on two cores the wall
-  time cannot fall below half of it.
+* ``main_job_cpu_s``: that process's CPU time (user + system) with its children's: on two cores the
+  wall time cannot fall below half of it.
 
 Usage: ``python analysis/bench_first_run.py [--repeat N] [--json]``.  Takes ~1 min per repeat.
 The user's own caches are never touched.
@@ -32,7 +32,9 @@ def _timed(cmd: list[str], env: dict) -> tuple[float, float]:
     """(wall s, user + system CPU s of the finished children) of one command."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed (exit {r.returncode}):\n{r.stderr[-3000:]}")
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -49,7 +51,7 @@ def first_run() -> dict[str, float]:
                        NUMBA_CACHE_DIR=os.path.join(tmp, f"{name}_numba"))
             wall, cpu = _timed(cmd, env)
             out[f"{name}_s"] = wall
-            out[f"{name}_user_cpu_s"] = cpu
+            out[f"{name}_cpu_s"] = cpu
     return out
 
 

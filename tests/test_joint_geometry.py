@@ -104,7 +104,6 @@ def test_field_sampling_unites_bone_and_solids(anatomy):
     assert np.allclose(both, np.minimum(bone, cap.signed_distance(pts)))
 
 
-
 def test_socket_union_skips_only_points_where_the_bone_is_nearer(anatomy):
     """The field build evaluates the socket only inside its bounding ball's reach (``_union``): the same
     numbers as evaluating it everywhere, for points around the glenoid, deep in the bone and far off."""
@@ -122,6 +121,8 @@ def test_socket_union_skips_only_points_where_the_bone_is_nearer(anatomy):
     skipped = np.linalg.norm(pts - c, axis=1) - r >= np.maximum(phi, 0.0)
     assert 0.2 < skipped.mean() < 0.95  # both branches are exercised
     assert np.array_equal(_union(phi, socket, pts), full)
+
+
 def test_sheath_holds_inside_opens_as_a_funnel_and_lets_go():
     sh = Sheath(name="t", body="humerus", segments=("X",), centre_line=np.array([[0, 0, 0], [0, 0, -0.04]]),
                 radius_m=2.5e-3, funnel_slope=0.5, funnel_length_m=6e-3)

@@ -30,11 +30,25 @@ def test_marker_lives_in_numba_cache_and_names_the_sources(fresh):
     assert _warm.compiled()
 
 
-def test_marker_changes_with_a_kernel_source(fresh, monkeypatch):
-    """A kernel module edited (size / modification time, what numba checks) is not 'compiled'."""
+def test_marker_changes_with_a_kernel_source(fresh, monkeypatch, tmp_path):
+    """A kernel module touched or edited (modification time, size: what numba checks) is not 'compiled'."""
+    import shutil
+    from pathlib import Path
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in _warm.KERNEL_MODULES:
+        shutil.copy2(Path(_warm.__file__).parent / f"{name}.py", src / f"{name}.py")
+    monkeypatch.setattr(_warm, "__file__", str(src / "_warm.py"))
     before = _warm.marker()
-    monkeypatch.setattr(_warm, "KERNEL_MODULES", _warm.KERNEL_MODULES + ("solver",))
-    assert _warm.marker() != before
+    assert _warm.marker() == before
+    st = (src / "exits.py").stat()
+    os.utime(src / "exits.py", ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))
+    touched = _warm.marker()
+    assert touched != before
+    with open(src / "_solve_kernel.py", "a") as fh:
+        fh.write("\n")
+    assert _warm.marker() not in (before, touched)
 
 
 def test_start_does_nothing_when_compiled(fresh):
@@ -67,6 +81,47 @@ def test_a_dead_compile_process_is_not_waited_for(fresh, monkeypatch):
     t0 = time.perf_counter()
     _warm.wait()
     assert time.perf_counter() - t0 < 1.0 and not _warm.compiled()
+
+
+def test_a_failed_warm_up_marks_nothing(fresh, monkeypatch, caplog):
+    def broken():
+        raise RuntimeError("no compiler today")
+
+    monkeypatch.setattr(_warm, "warm_up", broken)
+    assert _warm._compile_and_mark() is False
+    assert not _warm.compiled() and "no compiler today" in caplog.text
+
+
+def test_start_runs_a_compile_process_that_marks_and_ends(anatomy, monkeypatch):
+    """The real thing, on this session's numba cache (the kernels are in it: the process only loads them)."""
+    import numpy as np
+
+    import shoulder_drake as sd
+
+    sd.wrap_many(anatomy, [sd.Pose(0.0, np.radians(30.0), 0.0)])
+    m = _warm.marker()
+    m.unlink(missing_ok=True)
+    monkeypatch.setattr(_warm, "_PENDING", None)
+    monkeypatch.setattr(_warm, "_READY", False)
+    assert _warm.start() is True
+    _, proc = _warm._PENDING
+    _warm.wait()
+    assert proc.returncode == 0 and m.is_file()  # ended (reaped) and marked
+    assert _warm.start() is False  # compiled: nothing more to start
+
+
+def test_the_compile_process_ends_with_its_starter(tmp_path):
+    """A run that dies (an error, a signal) leaves no compile process behind: its watchdog ends it."""
+    code = ("import os; from shoulder_drake.wrapping import _warm\n"
+            "assert _warm.start()\nprint(_warm._PENDING[1].pid, flush=True)\nos._exit(0)")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))  # empty: the child would compile for ~15 s
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    child = int(r.stdout.split()[-1])
+    deadline = time.time() + 20
+    while _warm._alive(child) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not _warm._alive(child)
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/stat") or not hasattr(os, "fork"), reason="Linux /proc")

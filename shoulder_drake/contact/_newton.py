@@ -152,6 +152,8 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
 
     x = np.array(x0, float)
     r, aux = evaluate(x) if r0 is None else (np.array(r0, float), _NOT_EVALUATED)
+    if aux is _NOT_EVALUATED and done(r):  # a start that passes is the result: its own r and aux, tested again
+        r, aux = evaluate(x)
     J = None if jacobian is None else np.array(jacobian, float)
 
     def result(steps: int, ok: bool, why: str) -> NewtonResult:

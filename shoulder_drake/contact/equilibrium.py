@@ -226,6 +226,10 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
         return _result(cp, p, np.zeros(3), [], status="no_contact", residual_N=float(np.linalg.norm(F_app)),
                        iterations=0, evaluations=0, t0=t0, jacobian=J0)
 
+    if contact0_J_N is not None and p0 is None:
+        raise InputError("contact0_J_N is the contact force at the warm start p0, which was not given; pass "
+                         "both (from the Equilibrium p0 came from) or neither.")
+
     def residual(p: np.ndarray):
         cp.set_pose(R_JH, p)
         F, infos = cp.contact()
@@ -240,7 +244,7 @@ def solve_equilibrium(cp: ContactPlant, R_JH: np.ndarray, F_applied_J: np.ndarra
         jacobian=None if J0 is None else finite_array("J0", J0, (3, 3)), fd_steps=(fd_step_m,) * 3,
         step_limits=max_step_m, singular_step=lambda r: -r / scale * 1e-4, backtrack=_BACKTRACK,
         stop=left_socket, check_last=True,
-        r0=None if contact0_J_N is None or p0 is None else finite_array("contact0_J_N", contact0_J_N, (3,)) + F_app)
+        r0=None if contact0_J_N is None else finite_array("contact0_J_N", contact0_J_N, (3,)) + F_app)
     F, infos = res.aux
     if res.converged:
         status = SEATED

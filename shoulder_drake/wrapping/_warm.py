@@ -71,8 +71,15 @@ def compiled() -> bool:
 def start() -> bool:
     """Compile the kernels in a child process unless they are compiled (or compiling) already.
 
-    Returns True when a compile was started.  Never raises: if the process
-    cannot start, the kernels compile on first use as before.
+    The child is a new interpreter (``python -c``), not a multiprocessing
+    child: under the spawn and forkserver start methods those import the
+    user's ``__main__`` again, running an unguarded script twice.
+
+    Returns
+    -------
+    bool
+        True when a compile was started.  Never raises: if the process
+        cannot start, the kernels compile on first use as before.
     """
     global _PENDING, _READY
     if _READY or _PENDING is not None:
@@ -80,12 +87,15 @@ def start() -> bool:
     if compiled():
         _READY = True
         return False
-    try:
-        import multiprocessing
+    import subprocess
 
-        proc = multiprocessing.get_context().Process(target=_compile, name="shoulder_drake-kernels", daemon=True)
-        proc.start()
-    except Exception as exc:  # pragma: no cover - platform without processes
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(_cache_dir()))
+    package_root = str(Path(__file__).resolve().parents[2])  # importable there, installed or not
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH", "")) if p)
+    try:
+        proc = subprocess.Popen([sys.executable, "-c", f"from shoulder_drake.wrapping._warm import _compile; "
+                                 f"_compile({os.getpid()})"], env=env, stdin=subprocess.DEVNULL)
+    except OSError as exc:  # pragma: no cover - no interpreter to start
         log.debug("could not start the kernel compile process (%s); compiling on first use", exc)
         _READY = True
         return False
@@ -95,7 +105,11 @@ def start() -> bool:
 
 
 def wait() -> None:
-    """Before a kernel call: wait for a compile started by :func:`start` (in this process or a parent)."""
+    """Before a kernel call: wait for a compile started by :func:`start` (in this process or a parent).
+
+    The starter waits for its child to end; a forked child of the starter
+    (a pool worker) polls for the marker while the compile process lives.
+    """
     global _PENDING, _READY
     if _READY:
         return
@@ -106,8 +120,13 @@ def wait() -> None:
     pid, proc = pending
     t0 = time.perf_counter()
     if pid == os.getpid():
-        proc.join(WAIT_LIMIT_S)  # type: ignore[attr-defined]
-    else:  # a forked child of the starter: not ours to join; poll the marker while the process lives
+        import subprocess
+
+        try:
+            proc.wait(WAIT_LIMIT_S)  # type: ignore[attr-defined]
+        except subprocess.TimeoutExpired:  # the calls compile whatever is still missing themselves
+            pass
+    else:
         m = marker()
         while not m.is_file() and _alive(proc.pid) and time.perf_counter() - t0 < WAIT_LIMIT_S:  # type: ignore
             time.sleep(0.05)
@@ -131,21 +150,20 @@ def _alive(pid: int | None) -> bool:
     return True
 
 
-def _compile() -> None:
-    """The compile process: :func:`warm_up`, then the marker (atomically).
+def _compile(parent: int) -> None:
+    """The compile process (``parent``: the starter's pid): :func:`_compile_and_mark`.
 
     It must not outlive the run: Ctrl-C reaches it (pool workers, which may
-    start it, ignore SIGINT), and a watchdog thread ends it when its parent
-    is gone (a run stopped by an error or a signal terminates its workers,
-    not their children).
+    start it, ignore SIGINT, and a child inherits that), and a watchdog
+    thread ends it when the starter is gone (a run stopped by an error or a
+    signal terminates its workers, not their children).
     """
     import signal
     import threading
 
-    from .._cache import _atomic_write
-
+    global _READY
+    _READY = True  # this process never waits for a compile: it is the compile
     signal.signal(signal.SIGINT, signal.SIG_DFL)
-    parent = os.getppid()
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -153,6 +171,19 @@ def _compile() -> None:
         os._exit(1)
 
     threading.Thread(target=watch, daemon=True).start()
+    _compile_and_mark()
+
+
+def _compile_and_mark() -> bool:
+    """:func:`warm_up`, then the marker (atomically).
+
+    Returns
+    -------
+    bool
+        False (with a warning; nothing is marked) when the warm-up failed.
+    """
+    from .._cache import _atomic_write
+
     try:
         t0 = time.perf_counter()
         warm_up()
@@ -160,6 +191,8 @@ def _compile() -> None:
     except Exception as exc:  # the real calls compile instead; say why
         log.warning("compiling the wrapping kernels ahead failed (%s: %s); they compile on first use",
                     type(exc).__name__, exc)
+        return False
+    return True
 
 
 def warm_up() -> None:

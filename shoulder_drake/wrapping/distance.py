@@ -238,6 +238,10 @@ def _sample(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], pts: np.ndarra
     return out
 
 
+#: Margin of :func:`_union`'s skip test, m.
+_UNION_MARGIN_M = 1e-9
+
+
 def _union(phi: np.ndarray, solid, q: np.ndarray) -> np.ndarray:
     """``min(phi, solid.signed_distance(q))``, the solid evaluated only where it can be the nearer.
 
@@ -251,7 +255,9 @@ def _union(phi: np.ndarray, solid, q: np.ndarray) -> np.ndarray:
         return np.minimum(phi, solid.signed_distance(q))
     c, r = ball()
     bound = np.linalg.norm(q - c, axis=1) - r
-    near = (bound <= 0) | (bound < phi)
+    # Skipped only with 1 nm to spare (the bound is tight along a ray through the farthest vertex, and its
+    # rounding must not decide the minimum), and only outside the ball (where the solid cannot be "inside").
+    near = (bound <= 0) | (bound - _UNION_MARGIN_M < phi)
     out = np.array(phi, dtype=float)
     if near.any():
         out[near] = np.minimum(out[near], solid.signed_distance(q[near]))

@@ -83,13 +83,17 @@ def test_a_dead_compile_process_is_not_waited_for(fresh, monkeypatch):
     assert time.perf_counter() - t0 < 1.0 and not _warm.compiled()
 
 
-def test_a_failed_warm_up_marks_nothing(fresh, monkeypatch, caplog):
+def test_a_failed_warm_up_marks_nothing(fresh, monkeypatch):
+    said = []
+
     def broken():
         raise RuntimeError("no compiler today")
 
     monkeypatch.setattr(_warm, "warm_up", broken)
+    # (the package logger may not propagate to pytest's handler once a CLI test has configured it)
+    monkeypatch.setattr(_warm.log, "warning", lambda msg, *args: said.append(msg % args))
     assert _warm._compile_and_mark() is False
-    assert not _warm.compiled() and "no compiler today" in caplog.text
+    assert not _warm.compiled() and len(said) == 1 and "no compiler today" in said[0]
 
 
 def test_start_runs_a_compile_process_that_marks_and_ends(anatomy, monkeypatch):

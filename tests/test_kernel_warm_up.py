@@ -66,11 +66,37 @@ def test_a_forked_child_waits_for_the_marker(fresh, monkeypatch):
         pid = os.getpid()  # "alive"
 
     monkeypatch.setattr(_warm, "_PENDING", (-1, Proc()))
+    _warm._lock().write_text("1")  # the compile's lock, while it runs
     threading.Timer(0.3, lambda: _warm.marker().write_text("x")).start()
     t0 = time.perf_counter()
     _warm.wait()
     assert 0.25 < time.perf_counter() - t0 < 5.0
     _warm.wait()  # once only: later calls return at once
+
+
+def test_a_second_run_waits_for_the_first_runs_compile(fresh):
+    """Two first runs on one cache: the second finds the first's lock (its pid alive) and waits for that
+    compile instead of compiling the same kernels again; it stops when the lock goes (done or failed)."""
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        _warm._lock().write_text(str(other.pid))
+        assert _warm.start() is False
+        assert _warm._PENDING[1].pid == other.pid
+        threading.Timer(0.3, lambda: _warm._lock().unlink()).start()  # that compile failed: no marker
+        t0 = time.perf_counter()
+        _warm.wait()
+        assert 0.25 < time.perf_counter() - t0 < 5.0 and not _warm.compiled()
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_a_stale_lock_is_taken_over(fresh):
+    _warm._lock().write_text(str(2 ** 22 + 12345))  # a run that died mid-compile
+    assert _warm._take_lock() is None
+    assert _warm._lock().read_text() == str(os.getpid())
+    _warm._release_lock()
+    assert not _warm._lock().exists()
 
 
 def test_a_dead_compile_process_is_not_waited_for(fresh, monkeypatch):
@@ -109,12 +135,14 @@ def test_start_runs_a_compile_process_that_marks_and_ends(anatomy, monkeypatch):
     monkeypatch.setattr(_warm, "_READY", False)
     assert _warm.start() is True
     _, proc = _warm._PENDING
+    assert _warm._lock().read_text() == str(os.getpid())
     _warm.wait()
     assert proc.returncode == 0 and m.is_file()  # ended (reaped) and marked
+    assert not _warm._lock().exists()  # released
     assert _warm.start() is False  # compiled: nothing more to start
 
 
-def test_the_compile_process_ends_with_its_starter(tmp_path):
+def test_the_compile_process_ends_with_its_starter(tmp_path, monkeypatch):
     """A run that dies (an error, a signal) leaves no compile process behind: its watchdog ends it."""
     code = ("import os; from shoulder_drake.wrapping import _warm\n"
             "assert _warm.start()\nprint(_warm._PENDING[1].pid, flush=True)\nos._exit(0)")
@@ -126,6 +154,9 @@ def test_the_compile_process_ends_with_its_starter(tmp_path):
     while _warm._alive(child) and time.time() < deadline:
         time.sleep(0.1)
     assert not _warm._alive(child)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # its lock is left, stale: the next run takes it over
+    assert _warm._lock().exists() and _warm._take_lock() is None
+    _warm._release_lock()
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/stat") or not hasattr(os, "fork"), reason="Linux /proc")

@@ -68,6 +68,53 @@ def compiled() -> bool:
         return False
 
 
+class _Holder:
+    """A compile in another process (another run, or this run's parent): what :func:`wait` polls on."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+
+
+def _lock() -> Path:
+    """While a compile runs, this file beside the marker holds its starter's pid (another run then waits for
+    that compile instead of compiling the same kernels again)."""
+    return marker().with_suffix(".compiling")
+
+
+def _take_lock() -> int | None:
+    """Create the lock with this process's pid: None when taken, else the pid of the live run holding it.
+
+    A lock whose holder is gone (a run killed mid-compile) is stale and taken over.
+    """
+    lock = _lock()
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                holder = int(lock.read_text().strip() or "0")
+            except (OSError, ValueError):
+                holder = 0
+            if holder and holder != os.getpid() and _alive(holder):
+                return holder
+            lock.unlink(missing_ok=True)  # stale (or half-written by a run that died): take it over
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(os.getpid()))
+        return None
+    return None  # lost a take-over race twice: compile anyway (a cost, never a wrong result)
+
+
+def _release_lock() -> None:
+    """Remove the lock if this process holds it."""
+    lock = _lock()
+    try:
+        if int(lock.read_text().strip() or "0") == os.getpid():
+            lock.unlink()
+    except (OSError, ValueError):
+        pass
+
+
 def start() -> bool:
     """Compile the kernels in a child process unless they are compiled (or compiling) already.
 
@@ -87,6 +134,14 @@ def start() -> bool:
     if compiled():
         _READY = True
         return False
+    try:
+        holder = _take_lock()
+    except OSError:  # an unwritable cache folder: compile on first use
+        holder = None
+    if holder is not None:
+        _PENDING = (-1, _Holder(holder))  # another run compiles these kernels: wait for its marker
+        log.info("waiting for another run's compile of the wrapping kernels (process %d) ...", holder)
+        return False
     import subprocess
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(_cache_dir()))
@@ -97,6 +152,7 @@ def start() -> bool:
                                  f"_compile({os.getpid()})"], env=env, stdin=subprocess.DEVNULL)
     except OSError as exc:  # pragma: no cover - no interpreter to start
         log.debug("could not start the kernel compile process (%s); compiling on first use", exc)
+        _release_lock()
         _READY = True
         return False
     _PENDING = (os.getpid(), proc)
@@ -126,9 +182,11 @@ def wait() -> None:
             proc.wait(WAIT_LIMIT_S)  # type: ignore[attr-defined]
         except subprocess.TimeoutExpired:  # the calls compile whatever is still missing themselves
             pass
-    else:
-        m = marker()
-        while not m.is_file() and _alive(proc.pid) and time.perf_counter() - t0 < WAIT_LIMIT_S:  # type: ignore
+        _release_lock()  # (the child releases it; not if it was killed)
+    else:  # a pool worker of the starter, or another run: while the compile runs (its lock and process live)
+        m, lock = marker(), _lock()
+        while (not m.is_file() and lock.exists() and _alive(proc.pid)  # type: ignore[attr-defined]
+               and time.perf_counter() - t0 < WAIT_LIMIT_S):
             time.sleep(0.05)
     log.debug("waited %.1f s for the kernel compile", time.perf_counter() - t0)
 
@@ -192,6 +250,8 @@ def _compile_and_mark() -> bool:
         log.warning("compiling the wrapping kernels ahead failed (%s: %s); they compile on first use",
                     type(exc).__name__, exc)
         return False
+    finally:
+        _lock().unlink(missing_ok=True)  # done (or failed): whoever waits stops waiting
     return True
 
 

@@ -62,10 +62,7 @@ def test_a_forked_child_waits_for_the_marker(fresh, monkeypatch):
     """In a process that did not start the compile (pool workers), wait() polls the marker while the compile
     process lives, and returns when it appears."""
 
-    class Proc:
-        pid = os.getpid()  # "alive"
-
-    monkeypatch.setattr(_warm, "_PENDING", (-1, Proc()))
+    monkeypatch.setattr(_warm, "_PENDING", (-1, _warm._Holder(os.getpid())))  # "alive"
     _warm._lock().write_text("1")  # the compile's lock, while it runs
     threading.Timer(0.3, lambda: _warm.marker().write_text("x")).start()
     t0 = time.perf_counter()
@@ -100,10 +97,9 @@ def test_a_stale_lock_is_taken_over(fresh):
 
 
 def test_a_dead_compile_process_is_not_waited_for(fresh, monkeypatch):
-    class Proc:
-        pid = 2 ** 22 + 12345  # above the default pid_max: no such process
-
-    monkeypatch.setattr(_warm, "_PENDING", (-1, Proc()))
+    # above the default pid_max: no such process
+    monkeypatch.setattr(_warm, "_PENDING", (-1, _warm._Holder(2 ** 22 + 12345)))
+    _warm._lock().write_text(str(2 ** 22 + 12345))  # its lock is left: only the dead process ends the wait
     t0 = time.perf_counter()
     _warm.wait()
     assert time.perf_counter() - t0 < 1.0 and not _warm.compiled()

@@ -32,7 +32,8 @@ KERNEL_MODULES = ("_field_kernel", "_string_kernel", "_solve_kernel", "exits")
 #: Longest wait for a compile process, s (then the caller compiles whatever is missing itself).
 WAIT_LIMIT_S = 600.0
 
-# (pid of the process that started it, multiprocessing.Process) of the compile in flight, if any.
+# The compile in flight, if any: (pid of the process that started it, its subprocess.Popen), or (-1, _Holder)
+# for a compile another run started.
 _PENDING: tuple[int, object] | None = None
 _READY = False
 
@@ -91,10 +92,7 @@ def _take_lock() -> int | None:
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
-            try:
-                holder = int(lock.read_text().strip() or "0")
-            except (OSError, ValueError):
-                holder = 0
+            holder = _lock_holder(lock)
             if holder and holder != os.getpid() and _alive(holder):
                 return holder
             lock.unlink(missing_ok=True)  # stale (or half-written by a run that died): take it over
@@ -105,14 +103,19 @@ def _take_lock() -> int | None:
     return None  # lost a take-over race twice: compile anyway (a cost, never a wrong result)
 
 
+def _lock_holder(lock: Path) -> int:
+    """The pid in the lock file; 0 when it is gone, unreadable or half-written."""
+    try:
+        return int(lock.read_text().strip() or "0")
+    except (OSError, ValueError):
+        return 0
+
+
 def _release_lock() -> None:
     """Remove the lock if this process holds it."""
     lock = _lock()
-    try:
-        if int(lock.read_text().strip() or "0") == os.getpid():
-            lock.unlink()
-    except (OSError, ValueError):
-        pass
+    if _lock_holder(lock) == os.getpid():
+        lock.unlink(missing_ok=True)
 
 
 def start() -> bool:
@@ -164,7 +167,8 @@ def wait() -> None:
     """Before a kernel call: wait for a compile started by :func:`start` (in this process or a parent).
 
     The starter waits for its child to end; a forked child of the starter
-    (a pool worker) polls for the marker while the compile process lives.
+    (a pool worker), or a run that found another run's lock, polls for the
+    marker while the lock and the compile's process live.
     """
     global _PENDING, _READY
     if _READY:

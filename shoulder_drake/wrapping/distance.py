@@ -246,9 +246,10 @@ def _union(phi: np.ndarray, solid, q: np.ndarray) -> np.ndarray:
     """``min(phi, solid.signed_distance(q))``, the solid evaluated only where it can be the nearer.
 
     A solid with a ``bounding_ball()`` (centre c, radius r) is at least
-    ``|q - c| - r`` away: where that bound is positive and not below ``phi``
-    the minimum is ``phi`` whatever the solid's distance, so the same numbers
-    come out (the socket's exact distance was a fifth of the scapula field's build).
+    ``|q - c| - r`` away: where that bound is positive and at least ``phi``
+    plus :data:`_UNION_MARGIN_M`, the minimum is ``phi`` whatever the solid's
+    distance, so the same numbers come out (the socket's exact distance was a
+    fifth of the scapula field's build).
     """
     ball = getattr(solid, "bounding_ball", None)
     if ball is None:

@@ -39,6 +39,17 @@ def pytest_sessionfinish(session, exitstatus):
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 
+@pytest.fixture
+def jit_only(monkeypatch):
+    """No install-time kernels (shoulder_drake._aot), here and in the processes started from here: every
+    kernel call goes to numba, as on an install where the build step failed."""
+    from shoulder_drake import _aot
+
+    monkeypatch.setenv(_aot.ENV, "0")
+    monkeypatch.setattr(_aot, "_MODULE_STATE", {})
+    monkeypatch.setattr(_aot, "_KERNELS", {})
+
+
 @pytest.fixture(scope="session")
 def anatomy() -> sd.Anatomy:
     return sd.load_anatomy()

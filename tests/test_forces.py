@@ -263,7 +263,7 @@ def test_compiled_asfe_equals_the_numpy_reference(anatomy, sweep, k):
     assert np.allclose(fast.forces, ref.forces, rtol=0, atol=1e-9)
 
 
-def test_the_kernel_warm_up_compiles_the_version_a_solve_uses(anatomy, sweep, monkeypatch):
+def test_the_kernel_warm_up_compiles_the_version_a_solve_uses(anatomy, sweep, monkeypatch, jit_only):
     """The study loads the kernel early (in a process its workers inherit it from); a type that differs
     from a real call's (read-only arrays are their own numba type) would compile a second version."""
     import numba

@@ -10,16 +10,23 @@ import time
 
 import pytest
 
+from shoulder_drake import _aot
 from shoulder_drake.wrapping import _warm
 
 
 @pytest.fixture
-def fresh(monkeypatch, tmp_path):
+def fresh(monkeypatch, tmp_path, jit_only):
     """_warm's module state reset and numba's cache folder pointed at an empty folder (this process only)."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(_warm, "_PENDING", None)
     monkeypatch.setattr(_warm, "_READY", False)
     return tmp_path
+
+
+def test_start_compiles_nothing_when_the_kernels_were_built_at_install(fresh, monkeypatch):
+    monkeypatch.setattr(_aot, "covers", lambda function: True)
+    assert _warm.start() is False
+    assert _warm._PENDING is None and _warm._READY and not _warm._lock().exists()
 
 
 def test_marker_lives_in_numba_cache_and_names_the_sources(fresh):
@@ -118,7 +125,7 @@ def test_a_failed_warm_up_marks_nothing(fresh, monkeypatch):
     assert not _warm.compiled() and len(said) == 1 and "no compiler today" in said[0]
 
 
-def test_start_runs_a_compile_process_that_marks_and_ends(anatomy, monkeypatch):
+def test_start_runs_a_compile_process_that_marks_and_ends(anatomy, monkeypatch, jit_only):
     """The real thing, on this session's numba cache (the kernels are in it: the process only loads them)."""
     import numpy as np
 
@@ -138,7 +145,7 @@ def test_start_runs_a_compile_process_that_marks_and_ends(anatomy, monkeypatch):
     assert _warm.start() is False  # compiled: nothing more to start
 
 
-def test_the_compile_process_ends_with_its_starter(tmp_path, monkeypatch):
+def test_the_compile_process_ends_with_its_starter(tmp_path, monkeypatch, jit_only):
     """A run that dies (an error, a signal) leaves no compile process behind: its watchdog ends it."""
     code = ("import os; from shoulder_drake.wrapping import _warm\n"
             "assert _warm.start()\nprint(_warm._PENDING[1].pid, flush=True)\nos._exit(0)")
@@ -181,7 +188,7 @@ print(sum(sum(k.stats.cache_misses.values()) for k in kernels), sum(sum(k.stats.
 
 
 @pytest.mark.slow
-def test_warm_up_compiles_what_a_real_wrap_calls(tmp_path, anatomy):
+def test_warm_up_compiles_what_a_real_wrap_calls(tmp_path, anatomy, jit_only):
     """After the compile process (in an empty numba cache), a real wrap loads every kernel from the cache and
     compiles nothing: the warm-up passes the wrapper's argument types.  (~20 s: one full compile.)"""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))

@@ -20,16 +20,7 @@ os.environ.setdefault("NUMBA_CACHE_DIR", str(numba_cache_dir()))
 import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402
 
-#: Reasons by status code (0 converged; 1-4 infeasible; 5-6 not converged).
-REASONS = (
-    "|V| <= tolerance",
-    "no free segment opposes the largest imbalance",
-    "the active set cannot reduce the imbalance",
-    "redistribution left no force to apply",
-    "forces stopped changing before balance",
-    "stalled: |V| did not fall by stall_drop within stall_loops loops",
-    "max_loops loops without reaching the tolerance",
-)
+# Status codes: 0 converged; 1-4 infeasible; 5-6 not converged (reasons: asfe.REASONS).
 
 
 @njit(cache=True)

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
 
 def _run_numpy(problem: ForceProblem, th: float, F0: np.ndarray, p: "ASFEParameters") -> tuple[np.ndarray, int, int]:
-    """One threshold run in numpy: (forces (K,), code, loops); codes as :data:`._asfe_kernel.REASONS`.
+    """One threshold run in numpy: (forces (K,), code, loops); codes as :data:`.asfe.REASONS`.
 
     The readable reference of the compiled kernel, which performs the same steps.
     """

@@ -239,6 +239,17 @@ def _tolerance(problem: ForceProblem, F0: np.ndarray, p: ASFEParameters) -> floa
     return p.tolerance * _start_moment(problem, F0)
 
 
+#: Reasons by status code (0 converged; 1-4 infeasible; 5-6 not converged).
+REASONS = (
+    "|V| <= tolerance",
+    "no free segment opposes the largest imbalance",
+    "the active set cannot reduce the imbalance",
+    "redistribution left no force to apply",
+    "forces stopped changing before balance",
+    "stalled: |V| did not fall by stall_drop within stall_loops loops",
+    "max_loops loops without reaching the tolerance",
+)
+
 def _start_moment(problem: ForceProblem, F0: np.ndarray) -> float:
     """|M_ext| or |M_ext + F0 m|, whichever is larger (N m; at least 1e-9)."""
     return max(float(np.linalg.norm(problem.external_moment_Nm)),
@@ -249,7 +260,9 @@ def _start_moment(problem: ForceProblem, F0: np.ndarray) -> float:
 def _runs(problem: ForceProblem, thresholds: np.ndarray, F0: np.ndarray, p: ASFEParameters,
           numpy: bool = False, completer: _Completer | None = None) -> _Runs:
     """All threshold runs (compiled kernel, or :func:`_run_numpy`), each completed where it stalled."""
-    from ._asfe_kernel import REASONS, run_one_checked as run_one
+    from .._aot import kernel
+
+    run_one = kernel(".forces._asfe_kernel:run_one", jit="run_one_checked")
 
     # Writable copies: a read-only array is its own numba type, and a problem's arrays are read-only
     # or not depending on whether it was pickled (a worker process), which would compile a second kernel.

@@ -24,6 +24,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .. import _aot
 from .._checks import finite_array, finite_scalar, id_list, lock_arrays, positive, positive_int
 from .._log import get_logger, progress
 from .._version import __version__
@@ -379,8 +380,8 @@ def elevation_study(anatomy: Anatomy, elevations_rad: Sequence[float] | float, m
         timings["stability_table"] = time.perf_counter() - t0
         log.info("elevation: stability ratios at %d compressions in %.1f s", len(compressions),
                  timings["stability_table"])
-        if s.processes > 1 and "asfe" in s.methods:  # while the worker wraps; the forces' workers inherit it
-            from ..forces._asfe_kernel import warm_up
+        if s.processes > 1 and "asfe" in s.methods and not _aot.covers(".forces._asfe_kernel:run_one"):
+            from ..forces._asfe_kernel import warm_up  # while the worker wraps; the forces' workers inherit it
 
             warm_up()
         sweep, timings["wrapping"] = wrapping.result()

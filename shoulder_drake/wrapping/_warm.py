@@ -23,12 +23,16 @@ import sys
 import time
 from pathlib import Path
 
+from .. import _aot
 from .._log import get_logger
 
 log = get_logger(__name__)
 
 #: The modules holding the wrapping's compiled kernels.
 KERNEL_MODULES = ("_field_kernel", "_string_kernel", "_solve_kernel", "exits")
+#: The kernels the wrapper calls (as :func:`shoulder_drake._aot.kernel` names them).
+_WRAPPER_KERNELS = (".wrapping._solve_kernel:solve_loop", ".wrapping._field_kernel:evaluate_field",
+                    ".wrapping.exits:exit_lines", ".wrapping.exits:span_ends")
 #: Longest wait for a compile process, s (then the caller compiles whatever is missing itself).
 WAIT_LIMIT_S = 600.0
 
@@ -133,6 +137,9 @@ def start() -> bool:
     """
     global _PENDING, _READY
     if _READY or _PENDING is not None:
+        return False
+    if all(_aot.covers(f) for f in _WRAPPER_KERNELS):  # built at install: nothing to compile
+        _READY = True
         return False
     if compiled():
         _READY = True

@@ -65,8 +65,10 @@ def solve_fields(chain: Chain, X0: np.ndarray, A: np.ndarray, B: np.ndarray, bod
     Parameters and result as :func:`.solver.solve_strings`, with ``bodies``
     given as :class:`FieldBody` and ``tunnels`` as :class:`Tunnel`.
     """
+    from .. import _aot
     from . import _warm
-    from ._solve_kernel import solve_loop
+
+    solve_loop = _aot.kernel(".wrapping._solve_kernel:solve_loop")
 
     _warm.wait()
     K = len(chain.counts)

@@ -119,8 +119,10 @@ class DistanceField:
         phi : (m,) float, m
         grad : (m, 3) float (unit-ish normal, pointing outward)
         """
+        from .. import _aot
         from . import _warm
-        from ._field_kernel import evaluate_field
+
+        evaluate_field = _aot.kernel(".wrapping._field_kernel:evaluate_field")
 
         _warm.wait()
         p = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)

@@ -37,13 +37,12 @@ from typing import Iterable
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from .. import _cache
+from .. import _aot, _cache
 from .._checks import id_list
 from ..anatomy.frames import Pose
 from ..anatomy.model import Anatomy
 from ..errors import InputError
 from . import _warm
-from .exits import exit_lines, span_ends
 from .obstacles import articular_solids
 from .distance import DistanceField, build_field
 from .compiled import FieldBody, Tunnel, solve_fields
@@ -388,10 +387,11 @@ class Wrapper:
         P[np.arange(chain.n_nodes) + 2 * chain.seg + 1] = res.nodes
         P.flags.writeable = False  # the paths hold views of it
         touch = res.phi < self.options.contact_tol_m
-        e, q, at_sheath = span_ends(touch, start, counts)
+        e, q, at_sheath = _aot.kernel(".wrapping.exits:span_ends")(touch, start, counts)
         fh = self.fields[0]
-        r_all, u_all = exit_lines(P, p0, np.where(at_sheath, 0, e), q, fh.coeffs, fh.origin, float(fh.spacing),
-                                  fh.outside_phi, R_JH, self.options.skin_m)
+        r_all, u_all = _aot.kernel(".wrapping.exits:exit_lines")(
+            P, p0, np.where(at_sheath, 0, e), q, fh.coeffs, fh.origin, float(fh.spacing), fh.outside_phi, R_JH,
+            self.options.skin_m)
         for j in np.flatnonzero(at_sheath):  # leaves from the sheath wall: the node itself (no tangent search)
             u = P[p0[j] + q[j]] - P[p0[j] + e[j]]
             r_all[j], u_all[j] = P[p0[j] + e[j]], u / np.linalg.norm(u)

@@ -1,0 +1,144 @@
+"""Build :mod:`shoulder_drake._aot_kernels`: the kernels of :data:`shoulder_drake._aot.EXPORTS`, compiled ahead of time.
+
+Run by the install (the build hook ``hatch_build.py``) and by hand after a
+kernel changes::
+
+    python -m shoulder_drake._aot_build            # into the package folder
+    python shoulder_drake/_aot_build.py --out DIR  # the same, without importing the package
+
+numba's ``pycc`` compiles each kernel's Python function for its exported
+types, for this machine's CPU (``--cpu`` or ``SHOULDER_DRAKE_AOT_CPU``:
+``host`` by default, ``generic`` for a module to run on other machines), into
+a temporary folder; the module then replaces the old one atomically.  The
+module also exports ``source_key()``, the hash of the sources it was built
+from (:func:`shoulder_drake._aot.source_key`), so that a stale module is
+never used.  Only numba and numpy are needed: the package's own ``__init__``
+files (which import Drake, scipy, trimesh) are bypassed, so this also runs in
+pip's isolated build environment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import os
+import shutil
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+
+
+def _bare_package() -> None:
+    """Import this package's modules without running its ``__init__`` files (nor those of its subpackages)."""
+    if "shoulder_drake" in sys.modules and getattr(sys.modules["shoulder_drake"], "__file__", None):
+        return  # the real package is already imported
+    for name, folder in (("shoulder_drake", _HERE), ("shoulder_drake.wrapping", _HERE / "wrapping"),
+                         ("shoulder_drake.anatomy", _HERE / "anatomy"), ("shoulder_drake.forces", _HERE / "forces")):
+        pkg = types.ModuleType(name)
+        pkg.__path__ = [str(folder)]
+        sys.modules[name] = pkg
+
+
+def _numba_type(token: str):
+    from numba.core import types as nt
+
+    scalars = {"f8": nt.float64, "i8": nt.int64, "b1": nt.boolean}
+    if ":" not in token:
+        return scalars[token]
+    item, _, n = token.partition("*")
+    dt, _, nd = item.partition(":")
+    array = nt.Array(scalars[dt], int(nd.rstrip("w")), "C")
+    return nt.UniTuple(array, int(n)) if n else array
+
+
+def built_key(path: Path) -> int | None:
+    """``source_key()`` of the module file at ``path``, or None if it does not load."""
+    try:
+        spec = importlib.util.spec_from_file_location("shoulder_drake._aot_kernels", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return int(mod.source_key())
+    except Exception:  # noqa: BLE001 - any failure means "rebuild"
+        return None
+
+
+def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbose: bool = True) -> Path:
+    """Compile the exported kernels into ``out``/``_aot_kernels<ext>``; returns its path.
+
+    Parameters
+    ----------
+    out : Path
+        Folder of the module (the package folder for the package to find it).
+    cpu : str, optional
+        LLVM CPU name; default ``$SHOULDER_DRAKE_AOT_CPU`` or ``host``.
+    force : bool
+        Rebuild even if the module there was built from these sources.
+    """
+    _bare_package()
+    os.environ.setdefault("SHOULDER_DRAKE_CACHE", tempfile.mkdtemp(prefix="shoulder_drake_build_"))
+    os.environ.setdefault("NUMBA_CACHE_DIR", tempfile.mkdtemp(prefix="shoulder_drake_build_numba_"))
+    import warnings
+
+    from shoulder_drake import _aot
+
+    with warnings.catch_warnings():  # pycc is "pending deprecation" in numba; it is what compiles ahead of time
+        warnings.simplefilter("ignore")
+        from numba.core import types as nt
+        from numba.pycc import CC
+
+    import sysconfig
+
+    out = Path(out)
+    target = out / f"{_aot.MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
+    key = _aot.source_key()
+    if not force and target.exists() and built_key(target) == key:
+        if verbose:
+            print(f"{target} is built from these sources; nothing to do")
+        return target
+    t0 = time.perf_counter()
+    tmp = Path(tempfile.mkdtemp(prefix=".aot_", dir=out))
+    try:
+        cc = CC(_aot.MODULE)
+        cc.output_dir = str(tmp)
+        cc.target_cpu = cpu or os.environ.get("SHOULDER_DRAKE_AOT_CPU", "host")
+        cc.verbose = False
+        for e in _aot.EXPORTS:
+            fn = getattr(importlib.import_module(e.module, "shoulder_drake"), e.function)
+            ret = nt.Tuple(tuple(_numba_type(t) for t in e.returns))
+            cc.export(e.name, ret(*(_numba_type(t) for t in e.args)))(getattr(fn, "py_func", fn))
+        namespace: dict = {}
+        exec(f"def source_key():\n    return {key}\n", namespace)
+        cc.export("source_key", nt.int64())(namespace["source_key"])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            cc.compile()
+        made = tmp / target.name
+        if built_key(made) != key:
+            raise RuntimeError(f"the module built in {tmp} does not load or carries the wrong key")
+        os.replace(made, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if verbose:
+        print(f"built {target} ({len(_aot.EXPORTS)} kernels, cpu {cc.target_cpu}) in {time.perf_counter() - t0:.1f} s")
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m shoulder_drake._aot_build", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=_HERE, help="folder of the module (default: the package folder)")
+    ap.add_argument("--cpu", default=None, help="LLVM CPU name (default host)")
+    ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    a = ap.parse_args(argv)
+    build(a.out, a.cpu, a.force)
+    return 0
+
+
+if __name__ == "__main__":
+    if __package__ in (None, ""):  # run as a file: this package's modules by their full names, not bare
+        sys.path[:] = [str(_HERE.parent)] + [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+    raise SystemExit(main())

@@ -1,0 +1,164 @@
+"""Kernels compiled at install (shoulder_drake._aot, _aot_build): used when they match, numba otherwise, same bits."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shoulder_drake import _aot
+
+needs_built = pytest.mark.skipif(_aot.built_module() is None and not os.environ.get("CI"),
+                                 reason="the install-time kernels are not built here")
+
+
+def test_match_takes_exactly_the_exported_types():
+    spec = ("f8:2w", "i8:1", "f8", "i8", "b1", "f8:3*2")
+    X, idx, c = np.zeros((4, 3)), np.arange(4), np.zeros((2, 2, 2))
+    ok = (X, idx, 1, np.int64(3), np.bool_(True), (c, c))
+    got = _aot.match(spec, ok)
+    assert got is not None and type(got[2]) is float and type(got[3]) is int and got[4] is True
+    bad = {
+        "float32 array": (X.astype(np.float32),) + ok[1:],
+        "not C-contiguous": (np.asfortranarray(np.zeros((4, 3))),) + ok[1:],
+        "a column view": (np.zeros((4, 6))[:, ::2],) + ok[1:],
+        "wrong ndim": (X.ravel(),) + ok[1:],
+        "int32 indices": (X, idx.astype(np.int32)) + ok[2:],
+        "bool for a float": ok[:2] + (True,) + ok[3:],
+        "float for an int": ok[:3] + (3.0,) + ok[4:],
+        "int for a bool": ok[:4] + (1,) + ok[5:],
+        "tuple of 3": ok[:5] + ((c, c, c),),
+        "list for a tuple": ok[:5] + ([c, c],),
+        "too few": ok[:5],
+    }
+    for why, args in bad.items():
+        assert _aot.match(spec, args) is None, why
+    ro = X.copy()
+    ro.flags.writeable = False
+    assert _aot.match(spec, (ro,) + ok[1:]) is None  # the kernel writes into it
+    assert _aot.match(("f8:2",), (ro,)) is not None  # read only is fine where it only reads
+
+
+def test_every_export_names_a_numba_kernel_and_a_known_type():
+    import importlib
+
+    tokens = {"f8", "i8", "b1"}
+    for e in _aot.EXPORTS:
+        assert hasattr(importlib.import_module(e.module, "shoulder_drake"), e.function), e
+        for t in e.args + e.returns:
+            base = t.partition("*")[0]
+            assert base.partition(":")[0] in tokens and (":" not in base or base.split(":")[1].rstrip("w").isdigit())
+
+
+def test_source_key_follows_the_kernel_sources(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    root = Path(_aot.__file__).parent
+    for rel in _aot.SOURCES:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(root / rel, tmp_path / rel)
+    assert _aot.source_key(tmp_path) == _aot.source_key()
+    with open(tmp_path / "wrapping" / "solver.py", "a") as fh:  # a frozen constant's module
+        fh.write("\n")
+    assert _aot.source_key(tmp_path) != _aot.source_key()
+
+
+def test_a_module_built_from_other_sources_is_not_used(monkeypatch):
+    if _aot.built_module() is None:
+        pytest.skip("not built here")
+    monkeypatch.setattr(_aot, "_MODULE_STATE", {})
+    monkeypatch.setattr(_aot, "_KERNELS", {})
+    monkeypatch.setattr(_aot, "source_key", lambda root=None: 12345)
+    assert _aot.built_module() is None and not _aot.covers(".wrapping.exits:span_ends")
+
+
+def test_switched_off_by_the_environment(jit_only):
+    assert _aot.built_module() is None and not _aot.covers(".wrapping._solve_kernel:solve_loop")
+
+
+@needs_built
+def test_built_module_is_there_where_the_install_built_it():
+    """CI installs with the build step: a failed compile there must fail here, not silently run numba."""
+    assert _aot.built_module() is not None
+    assert all(_aot.covers(f"{e.module}:{e.function}") for e in _aot.EXPORTS)
+
+
+@needs_built
+def test_other_argument_types_go_to_numba_with_the_same_result(anatomy):
+    """A Fortran-ordered array is not the exported type: numba takes that call (the built code would read it
+    wrongly), and the answer is the same."""
+    k = _aot.kernel(".wrapping._field_kernel:evaluate_field")
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-0.03, 0.03, (50, 3))
+    from shoulder_drake.wrapping import Wrapper, WrapOptions
+
+    f = Wrapper(anatomy, WrapOptions()).fields[0]
+    before = k.jit_calls
+    phi_c, grad_c = k(f.coeffs, f.origin, float(f.spacing), f.outside_phi, np.ascontiguousarray(pts))
+    assert k.jit_calls == before
+    phi_f, grad_f = k(f.coeffs, f.origin, float(f.spacing), f.outside_phi, np.asfortranarray(pts))
+    assert k.jit_calls == before + 1
+    assert np.array_equal(phi_c, phi_f) and np.array_equal(grad_c, grad_f)
+
+
+def _wrap_and_solve(anatomy, paths):
+    """Nodes and moment arms at two poses from cold starts, and ASFE's forces on ``paths``."""
+    from shoulder_drake.anatomy.frames import Pose
+    from shoulder_drake.forces import ForceProblem, RatioCriterion, arm_weight, solve_asfe
+    from shoulder_drake.wrapping import Wrapper, WrapOptions
+
+    w = Wrapper(anatomy, WrapOptions())
+    idx = list(range(len(w.ids)))
+    out = []
+    for pose in (Pose(0.0, np.radians(30.0), 0.0), Pose(0.0, np.radians(60.0), np.radians(-30.0))):
+        solved, iters = w.continuation(idx, pose.R_JH)
+        out.append(solved[3].nodes.copy())
+        out.append(np.array([p.moment_arms_m for p in w.assemble(idx, pose, pose.R_JH, solved, iters)]))
+    sol = solve_asfe(ForceProblem.from_paths(anatomy, paths, arm_weight(paths.pose)), RatioCriterion())
+    return out + [np.asarray(sol.forces_N)]
+
+
+@needs_built
+def test_built_kernels_give_numbas_results_to_the_bit(anatomy, scaption_sweep, monkeypatch):
+    """Same functions, same compiler, same CPU: the built string solver, exit lines and ASFE agree with
+    numba's exactly (nodes and moment arms at two poses from cold starts, ASFE's forces)."""
+    before = {n: k.jit_calls for n, k in _aot._KERNELS.items()}
+    built = _wrap_and_solve(anatomy, scaption_sweep[2])
+    assert all(k.jit_calls == before.get(n, 0) for n, k in _aot._KERNELS.items())
+    monkeypatch.setenv(_aot.ENV, "0")
+    monkeypatch.setattr(_aot, "_MODULE_STATE", {})
+    monkeypatch.setattr(_aot, "_KERNELS", {})
+    jit = _wrap_and_solve(anatomy, scaption_sweep[2])
+    assert any(k.jit_calls for k in _aot._KERNELS.values())
+    assert len(built) == len(jit) == 5
+    for b, j in zip(built, jit):
+        assert np.array_equal(b, j)
+
+
+_MAIN_PATH = """
+import sys, numpy as np, shoulder_drake as sd
+from shoulder_drake import _aot
+an = sd.load_anatomy()
+sweep = sd.wrap_many(an, [sd.Pose(0.0, np.radians(e), 0.0) for e in (10.0, 50.0)], processes=1, progress=False)
+from shoulder_drake.forces import ForceProblem, RatioCriterion, arm_weight, solve_asfe
+solve_asfe(ForceProblem.from_paths(an, sweep[1], arm_weight(sweep[1].pose)), RatioCriterion())
+print({k: v.jit_calls for k, v in _aot._KERNELS.items()}, "numba" in sys.modules)
+"""
+
+
+@needs_built
+def test_the_main_path_runs_built_code_only():
+    """A wrap and an ASFE solve in a new process call every kernel with its exported types (no numba
+    compile) and never import numba."""
+    r = subprocess.run([sys.executable, "-c", _MAIN_PATH], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    calls, numba = r.stdout.strip().splitlines()[-1].rsplit(" ", 1)
+    counts = eval(calls)  # noqa: S307 - our own printout
+    assert set(counts) >= {".wrapping._solve_kernel:solve_loop", ".wrapping.exits:exit_lines",
+                           ".forces._asfe_kernel:run_one"}
+    assert all(v == 0 for v in counts.values()), counts
+    assert numba == "False"

@@ -405,6 +405,28 @@ def test_damaged_field_entry_is_rebuilt(ball, tmp_path, monkeypatch, logs, kind)
     assert not logs.messages
 
 
+def test_fields_load_together_and_a_damaged_one_is_rebuilt_alone(ball, tmp_path, monkeypatch, logs):
+    """build_fields reads cached entries in parallel threads: the same fields as build_field, and a damaged
+    entry among them is warned about once and rebuilt while the valid one is read."""
+    from shoulder_drake.wrapping.distance import build_fields
+
+    monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
+    ball2 = BoneMesh.build("ball2", ball.vertices * 1.2, ball.faces, "analytic", "ball2", subdivisions=0)
+    one, two = build_field(ball), build_field(ball2)
+    logs.clear()
+    both = build_fields(((ball, (), ()), (ball2, (), ())))
+    assert not logs.messages
+    assert [f.key for f in both] == [one.key, two.key]
+    assert all(np.array_equal(a.coeffs, b.coeffs) for a, b in zip(both, (one, two)))
+    _damage(tmp_path, f"fields/ball2_{two.key}.npz", "garbage", {})
+    logs.clear()
+    both = build_fields(((ball, (), ()), (ball2, (), ())))
+    damaged = [m for m in logs.messages if "damaged" in m]
+    assert len(damaged) == 1 and "ball2_" in damaged[0], damaged
+    assert [m for m in logs.messages if "preparing" in m] == [m for m in logs.messages if "preparing the ball2" in m]
+    assert np.array_equal(both[1].coeffs, two.coeffs)
+
+
 @pytest.fixture(scope="module")
 def base_wrapper(anatomy):
     """A Wrapper of its own (fields from the default cache), so tests can reset its rest routes."""

@@ -18,6 +18,8 @@ from .wrapper import Wrapper
 
 #: Poses in the benchmark's warm sweep (1 deg steps).
 DEFAULT_POSES = 100
+#: New processes timed for the cold pose (their median is reported: one is at the mercy of the machine).
+COLD_PROCESSES = 5
 
 
 def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.radians(120.0)) -> dict:
@@ -29,7 +31,8 @@ def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.r
       solved at 30 deg scapular-plane elevation (rest routes plus
       continuation); ``cold_pose_field_load_s`` is the wrapper's part.  (In
       the process that filled the caches numba and everything the first
-      wrapper imported would already be started: not cold.)
+      wrapper imported would already be started: not cold.)  The median of
+      :data:`COLD_PROCESSES` such processes (each in ``cold_pose_s_each``).
     * ``warm_median_ms_per_segment_pose`` / ``warm_p95_...``: per-pose wall
       time / 27 over an ``n_poses`` sweep of scapular-plane elevation
       0..120 deg, warm-started (one core).
@@ -38,9 +41,12 @@ def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.r
     anatomy = load_anatomy()
     idx = list(range(len(Wrapper(anatomy, WrapOptions()).ids)))  # the fields on disk
     _cold_pose()  # and the rest routes
-    out = subprocess.run([sys.executable, "-c", "import json; from shoulder_drake.wrapping.bench import _cold_pose; "
-                          "print(json.dumps(_cold_pose()))"], capture_output=True, text=True, check=True)
-    cold, t_load = json.loads(out.stdout.strip().splitlines()[-1])
+    colds = []
+    for _ in range(COLD_PROCESSES):
+        out = subprocess.run([sys.executable, "-c", "import json; from shoulder_drake.wrapping.bench import "
+                              "_cold_pose; print(json.dumps(_cold_pose()))"], capture_output=True, text=True, check=True)
+        colds.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    cold, t_load = (float(np.median([c[i] for c in colds])) for i in (0, 1))
     poses = [Pose(0.0, e, 0.0) for e in np.linspace(0.0, max_elevation_rad, n_poses)]
     wrap_many(anatomy, poses[:3], progress=False)  # import and allocation warm-up
     t0 = time.perf_counter()
@@ -54,6 +60,7 @@ def bench_wrapping(n_poses: int = DEFAULT_POSES, max_elevation_rad: float = np.r
     return {
         "cold_pose_s": cold,
         "cold_pose_field_load_s": t_load,
+        "cold_pose_s_each": [c[0] for c in colds],
         "warm_median_ms_per_segment_pose": float(np.median(per)),
         "warm_p95_ms_per_segment_pose": float(np.percentile(per, 95)),
         "sweep_wall_s_1proc": wall1,

@@ -26,6 +26,7 @@ progress goes to the package logger (INFO).
 from __future__ import annotations
 
 import time
+from typing import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -295,14 +296,52 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
     ModelError
         If the mesh has holes too large for a reliable inside/outside test.
     """
+    if use_cache:
+        field = _load_field(bone, regions, spacing, solids)
+        if field is not None:
+            return field
+    return _make_field(bone, regions, spacing, use_cache, solids)
+
+
+def build_fields(bodies: Sequence[tuple[BoneMesh, tuple[HalfSpaceRegion, ...], tuple]],
+                 spacing: float = DEFAULT_SPACING_M, use_cache: bool = True) -> tuple[DistanceField, ...]:
+    """:func:`build_field` of several bodies, ``(bone, regions, solids)`` each; the cached ones read at once.
+
+    The cache entries are read in parallel threads (the file reads, checksums and checks release the GIL:
+    two cached fields, 65 MB, load in about half the time); the missing ones are then built one by one.
+    """
+    bodies = list(bodies)
+    loaded: list[DistanceField | None] = [None] * len(bodies)
+    if use_cache:
+        if len(bodies) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(len(bodies)) as pool:
+                loaded = list(pool.map(lambda b: _load_field(b[0], b[1], spacing, b[2]), bodies))
+        else:
+            loaded = [_load_field(b[0], b[1], spacing, b[2]) for b in bodies]
+    return tuple(f if f is not None else _make_field(bone, regions, spacing, use_cache, solids)
+                 for f, (bone, regions, solids) in zip(loaded, bodies))
+
+
+def _load_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: float,
+                solids: tuple) -> DistanceField | None:
+    """The cached field, or None (none there, or damaged: warned by the cache)."""
+    key = field_key(bone, regions, spacing, solids)
+    lo, _, shape = _grid(bone, spacing)
+    z = _cache.load_arrays(f"fields/{bone.name}_{key}.npz", check=_entry_check(lo, tuple(int(n) for n in shape)))
+    if z is None:
+        return None
+    return DistanceField(name=bone.name, origin=z["origin"], spacing=spacing, values=z["values"],
+                         coeffs=z["coeffs"], key=key)
+
+
+def _make_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: float, use_cache: bool,
+                solids: tuple) -> DistanceField:
+    """Sample and prefilter the field (and store it when ``use_cache``)."""
     key = field_key(bone, regions, spacing, solids)
     rel = f"fields/{bone.name}_{key}.npz"
     lo, hi, shape = _grid(bone, spacing)
-    if use_cache:
-        z = _cache.load_arrays(rel, check=_entry_check(lo, tuple(int(n) for n in shape)))
-        if z is not None:
-            return DistanceField(name=bone.name, origin=z["origin"], spacing=spacing, values=z["values"],
-                                 coeffs=z["coeffs"], key=key)
     t0 = time.perf_counter()
     where = f"once; cached in {_cache.write_root() / 'fields'}" if use_cache else "not cached"
     log.info("preparing the %s distance field (%s) ...", bone.name, where)
@@ -325,4 +364,4 @@ def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
     return DistanceField(name=bone.name, origin=lo, spacing=spacing, values=values, coeffs=coeffs, key=key)
 
 
-__all__ = ["DistanceField", "build_field", "field_key", "DEFAULT_SPACING_M", "FIELD_VERSION"]
+__all__ = ["DistanceField", "build_field", "build_fields", "field_key", "DEFAULT_SPACING_M", "FIELD_VERSION"]

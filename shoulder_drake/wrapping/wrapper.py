@@ -44,7 +44,7 @@ from ..anatomy.model import Anatomy
 from ..errors import InputError
 from . import _warm
 from .obstacles import articular_solids
-from .distance import DistanceField, build_field
+from .distance import DistanceField, build_fields
 from .compiled import FieldBody, Tunnel, solve_fields
 from .solver import BodyEval, Chain, Solved
 from .types import BODY_NAMES, MusclePath, WrapOptions
@@ -103,10 +103,9 @@ class Wrapper:
         self.use_cache = use_cache
         _warm.start()  # a first run compiles the kernels beside the field build (see _warm)
         h_solids, s_solids = articular_solids(anatomy, self.options.articular)
-        self.fields: tuple[DistanceField, DistanceField] = (
-            build_field(anatomy.humerus, (), use_cache=use_cache, solids=h_solids),
-            build_field(anatomy.scapula, anatomy.scapula.exclusions, use_cache=use_cache, solids=s_solids),
-        )
+        self.fields: tuple[DistanceField, DistanceField] = build_fields(  # type: ignore[assignment]
+            ((anatomy.humerus, (), h_solids), (anatomy.scapula, anatomy.scapula.exclusions, s_solids)),
+            use_cache=use_cache)
         self.ids = anatomy.muscle_ids
         self.A_H = np.array([m.p_H_insertion for m in anatomy.muscles])
         self.B_J = np.array([m.p_J_origin for m in anatomy.muscles])

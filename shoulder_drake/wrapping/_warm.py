@@ -1,5 +1,8 @@
 """The wrapping kernels compiled beside the field build, on a first run (issue 14).
 
+Only when the kernels compiled at install (:mod:`shoulder_drake._aot`) are
+not there or not current: with them :func:`start` does nothing.
+
 On an empty numba cache the string solver's kernels take ~13 s to compile,
 and a first run used to compile them only when the first path was solved,
 after the distance fields (~5 s) had been built: the two in series.  Now

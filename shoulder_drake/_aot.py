@@ -11,9 +11,15 @@ other call, a module that was not built, or one built from other sources,
 runs the numba kernel as before (compiled on first use, same results).
 ``SHOULDER_DRAKE_AOT=0`` turns the built module off.
 
-The built code is the same numba compilation of the same functions for this
-machine's CPU, so its results are the JIT's to the bit
-(``tests/test_aot.py``); nothing here imports numba.
+The built code is the same numba compilation of the same functions, so its
+results are the JIT's to the bit (``tests/test_aot.py``); nothing here
+imports numba.  It is built for a generic CPU of the platform by default (the
+same speed here, and a wheel or a shared install runs on any machine of the
+platform); a module built for one machine's CPU (``SHOULDER_DRAKE_AOT_CPU=host``)
+records that machine (:func:`machine_key`) and is used only there.  The
+module also records numpy's major version: numpy 1 and 2 differ in their C
+layout, and a module built against one gives wrong answers under the other
+(measured), so the key (:func:`source_key`) carries it.
 
 Argument types, one token each: ``f8``, ``i8``, ``b1`` scalars;
 ``f8:2`` a C-contiguous float64 array of 2 dimensions (``w``: the kernel
@@ -28,6 +34,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
+import platform
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -85,32 +92,73 @@ EXPORTS: tuple[Export, ...] = (
            _t("f8:2 f8:1 b1:1 f8:1 f8:1 f8:1 f8 f8 f8 i8 i8 f8 f8 f8 f8 f8"), _t("f8:1 i8 i8")),
 )
 
-#: Source files whose code or constants the kernels carry (numba freezes module globals at compile time).
+#: Source files whose code or constants the kernels carry (numba freezes module globals at compile time), and the
+#: build script (its settings shape the code).  ``tests/test_aot.py`` checks that the kernels import nothing else.
 SOURCES = ("wrapping/_solve_kernel.py", "wrapping/_field_kernel.py", "wrapping/_string_kernel.py", "wrapping/exits.py",
-           "wrapping/solver.py", "anatomy/sheaths.py", "forces/_asfe_kernel.py")
+           "wrapping/solver.py", "anatomy/sheaths.py", "forces/_asfe_kernel.py", "_aot_build.py")
 
 _DTYPES = {"f8": np.dtype(np.float64), "i8": np.dtype(np.int64), "b1": np.dtype(np.bool_)}
 _HERE = Path(__file__).resolve().parent
 
 
+def _key(text: bytes) -> int:
+    return int.from_bytes(hashlib.sha256(text).digest()[:8], "little") >> 1
+
+
+def numpy_major() -> int:
+    """numpy's major version here (a module built against another one is not used)."""
+    return int(np.__version__.split(".")[0])
+
+
 def source_key(root: Path = _HERE) -> int:
     """63-bit hash of :data:`SOURCES` (their bytes), :data:`EXPORTS` and numpy's major version: what a built module
     must match."""
-    h = hashlib.sha256(f"numpy {np.__version__.split('.')[0]}\n{EXPORTS!r}\n".encode())
+    h = hashlib.sha256(f"numpy {numpy_major()}\n{EXPORTS!r}\n".encode())
     for rel in SOURCES:
         h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
     return int.from_bytes(h.digest()[:8], "little") >> 1
 
 
+def machine_key() -> int:
+    """63-bit hash of this machine's processor (architecture and, on Linux, the CPU's model and feature flags).
+
+    A module built for the ``host`` CPU records it and is used only where it matches: on another processor its
+    instructions may not exist (a crash, not an error).  Modules built for a generic CPU record 0.
+    """
+    text = platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith(("model name", "flags", "Features", "CPU part")):
+                    text += "\n" + line.strip()
+                elif not line.strip() and "\n" in text:
+                    break  # the first processor is enough
+    except OSError:
+        text += "\n" + platform.processor()
+    return _key(text.encode())
+
+
+_I8 = (-(2 ** 63), 2 ** 63 - 1)
+
+
 def _scalar(token: str, x: Any) -> Any:
-    """x as the Python scalar for ``token``, or None if it is not one."""
+    """x as the Python scalar for ``token``, or None if it is not one (or does not fit it exactly)."""
     if token == "b1":
         return bool(x) if isinstance(x, (bool, np.bool_)) else None
     if isinstance(x, (bool, np.bool_)):
         return None
     if token == "i8":
-        return int(x) if isinstance(x, (int, np.integer)) else None
-    return float(x) if isinstance(x, (int, float, np.integer, np.floating)) else None
+        if not isinstance(x, (int, np.integer)):
+            return None
+        x = int(x)
+        return x if _I8[0] <= x <= _I8[1] else None
+    if isinstance(x, (int, np.integer)):
+        try:
+            return float(x)
+        except OverflowError:
+            return None
+    # float64 and narrower convert exactly; numpy's longdouble would be rounded, so numba takes it
+    return float(x) if isinstance(x, (float, np.float64, np.float32, np.float16)) else None
 
 
 def _array_ok(token: str, x: Any) -> bool:
@@ -146,31 +194,48 @@ _MODULE_STATE: dict[str, Any] = {}
 def built_module() -> Any | None:
     """The built extension module, if it is there, importable, switched on and built from these sources; else None.
 
-    Why it is not used is logged once (info).
+    Why it is not used is logged once: a warning if it is there but built for other sources, another numpy or
+    another machine (rebuild it), info otherwise.
     """
     if "module" in _MODULE_STATE:
         return _MODULE_STATE["module"]
-    mod, why = None, ""
+    mod, why, stale = None, "", False
     if os.environ.get(ENV, "1").strip() == "0":
         why = f"{ENV}=0"
     else:
         try:
             mod = importlib.import_module(f"{__package__}.{MODULE}")
-        except ImportError as exc:
-            why = f"not built ({exc})"
+        except Exception as exc:  # noqa: BLE001 - ImportError, or a broken file's own error: numba instead
+            why = f"not built or not loadable ({type(exc).__name__}: {exc})"
+            mod = None
         else:
-            try:
-                built, now = int(mod.source_key()), source_key()
-            except (AttributeError, OSError, TypeError, ValueError) as exc:
-                built, now = -1, exc
-            if built != now:
-                mod, why = None, (f"built from other sources (key {built}, these sources {now}); rebuild with "
-                                  f"`python -m shoulder_drake._aot_build` or reinstall")
+            why = _stale(mod)
+            stale = bool(why)
+            if stale:
+                mod = None
     if mod is None:
-        log.info("compiled kernels: the install-time module is not used, %s; numba compiles the kernels on "
-                 "first use", why)
+        (log.warning if stale else log.info)(
+            "compiled kernels: the install-time module is not used, %s; numba compiles the kernels on first use%s",
+            why, " (rebuild with `python -m shoulder_drake._aot_build`, or reinstall)" if stale else "")
     _MODULE_STATE["module"] = mod
     return mod
+
+
+def _stale(mod: Any) -> str:
+    """Why the built module ``mod`` does not fit here ("" if it does)."""
+    try:
+        built, now = int(mod.source_key()), source_key()
+        np_built = int(mod.numpy_major())
+        machine = int(mod.machine_key())
+    except Exception as exc:  # noqa: BLE001 - an older or damaged module
+        return f"it does not say what it was built from ({type(exc).__name__}: {exc})"
+    if np_built != numpy_major():
+        return f"built against numpy {np_built}, this is numpy {np.__version__}"
+    if built != now:
+        return f"built from other sources (key {built}, these sources {now})"
+    if machine != 0 and machine != machine_key():
+        return "built for another machine's CPU"
+    return ""
 
 
 class Kernel:
@@ -217,7 +282,7 @@ class Kernel:
             if a is not None:
                 return fn(*a)
         if self.exports and self.built() and not self.jit_calls:
-            log.debug("compiled kernels: %s called with other types than exported (%s); numba compiles it",
+            log.info("compiled kernels: %s called with other types than exported (%s); numba compiles it",
                       self.function, ", ".join(_describe(x) for x in args))
         self.jit_calls += 1
         return self.jit()(*args)
@@ -235,15 +300,20 @@ _KERNELS: dict[str, Kernel] = {}
 
 
 def kernel(function: str, jit: str | None = None) -> Kernel:
-    """The :class:`Kernel` for ``"module:function"`` (one per name, e.g. ``".wrapping.exits:exit_lines"``)."""
-    if function not in _KERNELS:
-        _KERNELS[function] = Kernel(function, jit)
-    return _KERNELS[function]
+    """The :class:`Kernel` for ``"module:function"`` and ``jit`` (one per pair, e.g.
+    ``kernel(".wrapping.exits:exit_lines")``); a name of the form ``"module:function"``, or with ``jit`` as
+    ``"module:function:jit"``, keys :data:`_KERNELS`."""
+    key = function if jit is None else f"{function}:{jit}"
+    if key not in _KERNELS:
+        _KERNELS[key] = Kernel(function, jit)
+    return _KERNELS[key]
 
 
 def covers(function: str) -> bool:
-    """Whether calls of ``function`` with the exported types run built code (no numba compile needed for them)."""
-    return bool(kernel(function).built())
+    """Whether calls of ``"module:function"`` with the exported types run built code (no numba compile needed)."""
+    module, _, name = function.partition(":")
+    return built_module() is not None and any((e.module, e.function) == (module, name) for e in EXPORTS)
 
 
-__all__ = ["EXPORTS", "Export", "Kernel", "kernel", "covers", "built_module", "match", "source_key"]
+__all__ = ["EXPORTS", "Export", "Kernel", "kernel", "covers", "built_module", "match", "source_key", "machine_key",
+           "numpy_major"]

@@ -7,12 +7,14 @@ kernel changes::
     python shoulder_drake/_aot_build.py --out DIR  # the same, without importing the package
 
 numba's ``pycc`` compiles each kernel's Python function for its exported
-types, for this machine's CPU (``--cpu`` or ``SHOULDER_DRAKE_AOT_CPU``:
-``host`` by default, ``generic`` for a module to run on other machines), into
-a temporary folder; the module then replaces the old one atomically.  The
-module also exports ``source_key()``, the hash of the sources it was built
-from (:func:`shoulder_drake._aot.source_key`), so that a stale module is
-never used.  Only numba and numpy are needed: the package's own ``__init__``
+types, for a CPU (``--cpu`` or ``SHOULDER_DRAKE_AOT_CPU``: ``generic`` by
+default, which runs on every machine of the platform and measured as fast
+and bit-identical here; ``host`` for this machine's CPU only), into a
+temporary folder; the module then replaces the old one atomically.  The
+module also exports what it was built from: ``source_key()`` (the hash of the
+sources, :func:`shoulder_drake._aot.source_key`), ``numpy_major()`` and
+``machine_key()`` (0 unless built for ``host``), so that a module that does
+not fit is never used.  Only numba and numpy are needed: the package's own ``__init__``
 files (which import Drake, scipy, trimesh) are bypassed, so this also runs in
 pip's isolated build environment.
 """
@@ -56,13 +58,14 @@ def _numba_type(token: str):
     return nt.UniTuple(array, int(n)) if n else array
 
 
-def built_key(path: Path) -> int | None:
-    """``source_key()`` of the module file at ``path``, or None if it does not load."""
+def built_key(path: Path) -> tuple[int, int, int] | None:
+    """``(source_key(), numpy_major(), machine_key())`` of the module file at ``path``, or None if it does not
+    load."""
     try:
         spec = importlib.util.spec_from_file_location("shoulder_drake._aot_kernels", path)
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
-        return int(mod.source_key())
+        return int(mod.source_key()), int(mod.numpy_major()), int(mod.machine_key())
     except Exception:  # noqa: BLE001 - any failure means "rebuild"
         return None
 
@@ -75,13 +78,24 @@ def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbos
     out : Path
         Folder of the module (the package folder for the package to find it).
     cpu : str, optional
-        LLVM CPU name; default ``$SHOULDER_DRAKE_AOT_CPU`` or ``host``.
+        LLVM CPU name; default ``$SHOULDER_DRAKE_AOT_CPU`` or ``generic`` (``host``: this machine's CPU only).
     force : bool
-        Rebuild even if the module there was built from these sources.
+        Rebuild even if the module there was built from these sources, numpy and CPU.
     """
+    scratch = []  # the package's caches while its modules are imported here, removed after
+    for var in ("SHOULDER_DRAKE_CACHE", "NUMBA_CACHE_DIR"):
+        if var not in os.environ:
+            scratch.append(tempfile.mkdtemp(prefix="shoulder_drake_build_"))
+            os.environ[var] = scratch[-1]
+    try:
+        return _build(Path(out), cpu or os.environ.get("SHOULDER_DRAKE_AOT_CPU", "generic"), force, verbose)
+    finally:
+        for d in scratch:
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _build(out: Path, cpu: str, force: bool, verbose: bool) -> Path:
     _bare_package()
-    os.environ.setdefault("SHOULDER_DRAKE_CACHE", tempfile.mkdtemp(prefix="shoulder_drake_build_"))
-    os.environ.setdefault("NUMBA_CACHE_DIR", tempfile.mkdtemp(prefix="shoulder_drake_build_numba_"))
     import warnings
 
     from shoulder_drake import _aot
@@ -93,27 +107,28 @@ def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbos
 
     import sysconfig
 
-    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     target = out / f"{_aot.MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
-    key = _aot.source_key()
+    key = (_aot.source_key(), _aot.numpy_major(), _aot.machine_key() if cpu == "host" else 0)
     if not force and target.exists() and built_key(target) == key:
         if verbose:
-            print(f"{target} is built from these sources; nothing to do")
+            print(f"{target} is built from these sources, numpy and CPU; nothing to do")
         return target
     t0 = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix=".aot_", dir=out))
     try:
         cc = CC(_aot.MODULE)
         cc.output_dir = str(tmp)
-        cc.target_cpu = cpu or os.environ.get("SHOULDER_DRAKE_AOT_CPU", "host")
+        cc.target_cpu = cpu
         cc.verbose = False
         for e in _aot.EXPORTS:
             fn = getattr(importlib.import_module(e.module, "shoulder_drake"), e.function)
             ret = nt.Tuple(tuple(_numba_type(t) for t in e.returns))
             cc.export(e.name, ret(*(_numba_type(t) for t in e.args)))(getattr(fn, "py_func", fn))
-        namespace: dict = {}
-        exec(f"def source_key():\n    return {key}\n", namespace)
-        cc.export("source_key", nt.int64())(namespace["source_key"])
+        for name, value in zip(("source_key", "numpy_major", "machine_key"), key):
+            namespace: dict = {}
+            exec(f"def {name}():\n    return {value}\n", namespace)
+            cc.export(name, nt.int64())(namespace[name])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             cc.compile()
@@ -131,7 +146,7 @@ def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbos
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m shoulder_drake._aot_build", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=_HERE, help="folder of the module (default: the package folder)")
-    ap.add_argument("--cpu", default=None, help="LLVM CPU name (default host)")
+    ap.add_argument("--cpu", default=None, help="LLVM CPU name (default generic; host: this machine only)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     a = ap.parse_args(argv)
     build(a.out, a.cpu, a.force)

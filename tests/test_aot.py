@@ -11,7 +11,8 @@ import pytest
 
 from shoulder_drake import _aot
 
-needs_built = pytest.mark.skipif(_aot.built_module() is None and not os.environ.get("CI"),
+#: .ci/run sets SHOULDER_DRAKE_REQUIRE_AOT=1: there a module that was not built fails these tests instead of skipping.
+needs_built = pytest.mark.skipif(_aot.built_module() is None and os.environ.get("SHOULDER_DRAKE_REQUIRE_AOT") != "1",
                                  reason="the install-time kernels are not built here")
 
 
@@ -40,6 +41,61 @@ def test_match_takes_exactly_the_exported_types():
     ro.flags.writeable = False
     assert _aot.match(spec, (ro,) + ok[1:]) is None  # the kernel writes into it
     assert _aot.match(("f8:2",), (ro,)) is not None  # read only is fine where it only reads
+
+
+def test_scalars_the_built_code_cannot_take_exactly_go_to_numba():
+    assert _aot.match(("f8",), (np.longdouble(1.0),)) is None  # float() would round it
+    assert _aot.match(("f8",), (np.float32(0.5),)) == (0.5,)
+    assert _aot.match(("f8",), (10 ** 400,)) is None  # too large for a float
+    assert _aot.match(("i8",), (2 ** 63,)) is None and _aot.match(("i8",), (-(2 ** 63),)) == (-(2 ** 63),)
+    assert _aot.match(("i8",), (np.uint64(2 ** 64 - 1),)) is None
+
+
+class _Module:
+    def __init__(self, source, numpy, machine):
+        self.source_key, self.numpy_major, self.machine_key = (lambda: source), (lambda: numpy), (lambda: machine)
+
+
+def test_a_module_for_another_numpy_or_cpu_is_not_used():
+    """numpy 1 and 2 differ in their C layout (a numpy 2 build gave wrong answers under numpy 1.26), and a
+    host-CPU build may crash elsewhere: both are refused, with the reason; a generic build (0) fits anywhere."""
+    key, npm, here = _aot.source_key(), _aot.numpy_major(), _aot.machine_key()
+    assert _aot._stale(_Module(key, npm, 0)) == "" and _aot._stale(_Module(key, npm, here)) == ""
+    assert "numpy" in _aot._stale(_Module(key, npm + 1, 0))
+    assert "CPU" in _aot._stale(_Module(key, npm, here ^ 1))
+    assert "sources" in _aot._stale(_Module(key ^ 1, npm, 0))
+    assert "does not say" in _aot._stale(object())
+    assert here == _aot.machine_key() and here > 0
+
+
+def test_the_kernels_import_nothing_of_the_package_outside_their_sources():
+    """numba freezes the globals a kernel reads at compile time: a constant imported from a module that is not in
+    SOURCES could change without the key noticing, and the stale module would be used."""
+    import ast
+    from pathlib import Path
+
+    root = Path(_aot.__file__).parent
+    # Python-level helpers only (not compiled code): error classes, caches, array checks, reprs, the wrapper
+    # that checks numba's cache and the ASFE parameters its warm-up uses.
+    harmless = {"_cache.py", "_log.py", "_repr.py", "_checks.py", "errors.py", "forces/asfe.py"}
+    for rel in _aot.SOURCES:
+        package = Path(rel).parent.parts
+        for node in ast.walk(ast.parse((root / rel).read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = package[:len(package) - node.level + 1]
+                names = [node.module] if node.module else [a.name for a in node.names]
+                for name in names:
+                    path = "/".join(base + tuple(name.split("."))) + ".py"
+                    assert path in _aot.SOURCES or path in harmless, (rel, path)
+
+
+def test_covers_leaves_each_callers_numba_function():
+    """``covers`` answers without making a Kernel, and a kernel asked for with ``jit=`` keeps it."""
+    k = _aot.kernel(".forces._asfe_kernel:run_one", jit="run_one_checked")
+    _aot.covers(".forces._asfe_kernel:run_one")
+    assert _aot.kernel(".forces._asfe_kernel:run_one", jit="run_one_checked") is k
+    assert k.jit_function == "run_one_checked"
+    assert _aot.kernel(".forces._asfe_kernel:run_one").jit_function == "run_one"
 
 
 def test_every_export_names_a_numba_kernel_and_a_known_type():
@@ -159,6 +215,6 @@ def test_the_main_path_runs_built_code_only():
     calls, numba = r.stdout.strip().splitlines()[-1].rsplit(" ", 1)
     counts = eval(calls)  # noqa: S307 - our own printout
     assert set(counts) >= {".wrapping._solve_kernel:solve_loop", ".wrapping.exits:exit_lines",
-                           ".forces._asfe_kernel:run_one"}
+                           ".forces._asfe_kernel:run_one:run_one_checked"}
     assert all(v == 0 for v in counts.values()), counts
     assert numba == "False"

@@ -250,6 +250,7 @@ REASONS = (
     "max_loops loops without reaching the tolerance",
 )
 
+
 def _start_moment(problem: ForceProblem, F0: np.ndarray) -> float:
     """|M_ext| or |M_ext + F0 m|, whichever is larger (N m; at least 1e-9)."""
     return max(float(np.linalg.norm(problem.external_moment_Nm)),

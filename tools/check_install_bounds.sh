@@ -9,6 +9,7 @@
 #   tests/test_api_values.py  every method's status, a 1-pose study (wrapping -> forces -> Drake contact)
 #   tests/test_contact.py     Drake: hydroelastic plant, equilibria, stability ratios
 #   tests/test_sdf.py         Drake: the SDFormat model parsed by plain Drake, pressure surfaces
+#   tests/test_aot.py         the kernels compiled at install, against this numba and numpy
 #
 # (the whole suite takes ~11 min on 2 cores; twice over is too long for CI).
 #
@@ -62,8 +63,19 @@ run_env() {  # name, pins...
 import importlib.metadata as m, sys
 print("== versions: python", sys.version.split()[0], *(f"{p} {m.version(p)}" for p in ("drake", "osqp", "numpy", "scipy", "numba")))
 PY
+    # pip's isolated build environment compiles the kernels against the numpy it resolves (2.x); under
+    # another numpy major the package refuses that module (with a warning) and rebuilds nothing itself.
+    # Rebuild it here against this environment's numpy, as the warning says, so that the tests run the
+    # built kernels at this bound too (tests/test_aot.py requires them).
+    if ! (cd "$WORK" && "$venv/bin/python" -m shoulder_drake._aot_build); then
+        echo "== $name: KERNEL BUILD FAILED"; status=1; return
+    fi
+    if ! (cd "$WORK" && "$venv/bin/python" -c "from shoulder_drake import _aot; assert _aot.built_module() is not None"); then
+        echo "== $name: THE BUILT KERNELS ARE NOT USED"; status=1; return
+    fi
     # A private cache per environment (never the user's), as the test suite does.
-    if (cd "$ROOT" && SHOULDER_DRAKE_TEST_CACHE= "$venv/bin/python" -m pytest -q -p no:cacheprovider "${TESTS[@]}"); then
+    if (cd "$ROOT" && SHOULDER_DRAKE_TEST_CACHE= SHOULDER_DRAKE_REQUIRE_AOT=1 "$venv/bin/python" -m pytest -q \
+            -p no:cacheprovider "${TESTS[@]}" tests/test_aot.py); then
         echo "== $name: PASSED"
     else
         echo "== $name: TESTS FAILED"; status=1

@@ -33,14 +33,17 @@ class CustomBuildHook(BuildHookInterface):
             return
         package = Path(self.root) / "shoulder_drake"
         editable = version == "editable"  # an editable install finds the module in the source folder
-        out = package if editable else Path(tempfile.mkdtemp(prefix="shoulder_drake_aot_"))
-        if not editable:
-            self._scratch = str(out)
+        # Scratch: the wheel's module, and the compiler's temporary files (numba's pycc leaves its C file and
+        # object behind in TMPDIR), removed in finalize.
+        self._scratch = tempfile.mkdtemp(prefix="shoulder_drake_aot_")
+        out = package if editable else Path(self._scratch) / "out"
+        (Path(self._scratch) / "tmp").mkdir()
+        env = dict(os.environ, TMPDIR=str(Path(self._scratch) / "tmp"), PYTHONDONTWRITEBYTECODE="1")
         target = out / f"_aot_kernels{sysconfig.get_config_var('EXT_SUFFIX')}"
         self.app.display_info("shoulder_drake: compiling the kernels ahead of time (numba pycc, ~20-40 s) ...")
         try:
             proc = subprocess.run([sys.executable, str(package / "_aot_build.py"), "--out", str(out)],
-                                  capture_output=True, text=True, errors="replace", timeout=TIMEOUT_S)
+                                  capture_output=True, text=True, errors="replace", timeout=TIMEOUT_S, env=env)
             failed = proc.returncode != 0 or not target.exists()
             output = proc.stdout + proc.stderr
         except Exception as exc:  # noqa: BLE001 - a timeout, no interpreter: the package still installs

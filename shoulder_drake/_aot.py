@@ -119,22 +119,34 @@ def source_key(root: Path = _HERE) -> int:
     return int.from_bytes(h.digest()[:8], "little") >> 1
 
 
-def machine_key() -> int:
-    """63-bit hash of this machine's processor (architecture and, on Linux, the CPU's model and feature flags).
+def machine_key() -> int | None:
+    """63-bit hash of this machine's CPU as LLVM compiles for it (its name and enabled features), or None if it
+    cannot be told.
 
-    A module built for the ``host`` CPU records it and is used only where it matches: on another processor its
-    instructions may not exist (a crash, not an error).  Modules built for a generic CPU record 0.
+    A module built for a named CPU (``host``, ``skylake``, ...) records it and is used only where it matches: on
+    another processor its instructions may not exist (a crash, not an error).  Modules built for a generic CPU
+    record 0 and fit anywhere.  Read through llvmlite (numba's code generator, ~0.1 s to import; only when a
+    module records a CPU); without it, from the first processor of ``/proc/cpuinfo`` (model and flags).
     """
-    text = platform.machine()
     try:
-        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
-            for line in fh:
-                if line.startswith(("model name", "flags", "Features", "CPU part")):
-                    text += "\n" + line.strip()
-                elif not line.strip() and "\n" in text:
-                    break  # the first processor is enough
-    except OSError:
-        text += "\n" + platform.processor()
+        import llvmlite.binding as llvm
+
+        feats = sorted(k for k, on in llvm.get_host_cpu_features().items() if on)
+        text = "\n".join([platform.machine(), "llvm", llvm.get_host_cpu_name(), *feats])
+    except Exception:  # noqa: BLE001 - no llvmlite, or it cannot tell: the kernel's own report instead
+        found = []
+        try:
+            with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    if line.startswith(("model name", "flags", "Features", "CPU part", "cpu\t", "processor\t")):
+                        found.append(line.strip())
+                    elif not line.strip() and found:
+                        break  # the first processor is enough
+        except OSError:
+            pass
+        if not any(f.startswith(("flags", "Features")) for f in found):
+            return None  # nothing that tells one CPU's instructions from another's
+        text = "\n".join([platform.machine(), "cpuinfo", *found])
     return _key(text.encode())
 
 
@@ -234,7 +246,7 @@ def _stale(mod: Any) -> str:
     if built != now:
         return f"built from other sources (key {built}, these sources {now})"
     if machine != 0 and machine != machine_key():
-        return "built for another machine's CPU"
+        return "built for another CPU (or one that cannot be told here)"
     return ""
 
 

@@ -78,19 +78,20 @@ def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbos
     out : Path
         Folder of the module (the package folder for the package to find it).
     cpu : str, optional
-        LLVM CPU name; default ``$SHOULDER_DRAKE_AOT_CPU`` or ``generic`` (``host``: this machine's CPU only).
+        LLVM CPU name; default ``$SHOULDER_DRAKE_AOT_CPU`` or ``generic``.  Any other (``host``, ``skylake``, ...)
+        records this machine's CPU (:func:`shoulder_drake._aot.machine_key`), and the module is used only on it.
     force : bool
         Rebuild even if the module there was built from these sources, numpy and CPU.
     """
-    scratch = []  # the package's caches while its modules are imported here, removed after
+    scratch = {}  # the package's caches while its modules are imported here, removed (and unset) after
     for var in ("SHOULDER_DRAKE_CACHE", "NUMBA_CACHE_DIR"):
         if var not in os.environ:
-            scratch.append(tempfile.mkdtemp(prefix="shoulder_drake_build_"))
-            os.environ[var] = scratch[-1]
+            scratch[var] = os.environ[var] = tempfile.mkdtemp(prefix="shoulder_drake_build_")
     try:
         return _build(Path(out), cpu or os.environ.get("SHOULDER_DRAKE_AOT_CPU", "generic"), force, verbose)
     finally:
-        for d in scratch:
+        for var, d in scratch.items():
+            os.environ.pop(var, None)
             shutil.rmtree(d, ignore_errors=True)
 
 
@@ -109,7 +110,11 @@ def _build(out: Path, cpu: str, force: bool, verbose: bool) -> Path:
 
     out.mkdir(parents=True, exist_ok=True)
     target = out / f"{_aot.MODULE}{sysconfig.get_config_var('EXT_SUFFIX')}"
-    key = (_aot.source_key(), _aot.numpy_major(), _aot.machine_key() if cpu == "host" else 0)
+    machine = 0 if cpu == "generic" else _aot.machine_key()  # any named CPU's code runs only on a CPU like it
+    if machine is None:
+        raise RuntimeError(f"cannot tell this machine's CPU, so a module built for cpu {cpu!r} could not be kept "
+                           "from running on another one: build for 'generic'")
+    key = (_aot.source_key(), _aot.numpy_major(), machine)
     if not force and target.exists() and built_key(target) == key:
         if verbose:
             print(f"{target} is built from these sources, numpy and CPU; nothing to do")

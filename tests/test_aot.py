@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -65,28 +67,65 @@ def test_a_module_for_another_numpy_or_cpu_is_not_used():
     assert "CPU" in _aot._stale(_Module(key, npm, here ^ 1))
     assert "sources" in _aot._stale(_Module(key ^ 1, npm, 0))
     assert "does not say" in _aot._stale(object())
-    assert here == _aot.machine_key() and here > 0
+    other = subprocess.run([sys.executable, "-c", "from shoulder_drake import _aot; print(_aot.machine_key())"],
+                           capture_output=True, text=True, timeout=120)
+    assert other.returncode == 0, other.stderr
+    assert here is not None and here > 0 and int(other.stdout.split()[-1]) == here  # the same in a new process
+
+
+_ROOT = Path(_aot.__file__).parent
+
+
+def _package_imports(rel: str, tree) -> list[tuple[str, tuple[str, ...]]]:
+    """(module file relative to the package, names imported from it) for every import of the package in a
+    file, relative or absolute (``from .x import a``, ``from shoulder_drake.x import a``, ``import
+    shoulder_drake.x``)."""
+    import ast
+
+    package = ("shoulder_drake",) + Path(rel).parent.parts
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(a.name, ()) for a in node.names if a.name.split(".")[0] == "shoulder_drake"]
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level + 1] if node.level else ()
+            mod = ".".join(base + tuple(filter(None, (node.module or "").split("."))))
+            if mod.split(".")[0] != "shoulder_drake":
+                continue
+            if (_ROOT.joinpath(*mod.split(".")[1:]) / "__init__.py").exists():  # from a package: its modules
+                out += [(f"{mod}.{a.name}", ()) for a in node.names]
+            else:
+                out.append((mod, tuple(a.name for a in node.names)))
+    return [("/".join(m.split(".")[1:]) + ".py", names) for m, names in out]
 
 
 def test_the_kernels_import_nothing_of_the_package_outside_their_sources():
     """numba freezes the globals a kernel reads at compile time: a constant imported from a module that is not in
     SOURCES could change without the key noticing, and the stale module would be used."""
     import ast
-    from pathlib import Path
 
     root = Path(_aot.__file__).parent
-    # Python-level helpers only (not compiled code): error classes, caches, array checks, reprs, the wrapper
-    # that checks numba's cache and the ASFE parameters its warm-up uses.
-    harmless = {"_cache.py", "_log.py", "_repr.py", "_checks.py", "errors.py", "forces/asfe.py"}
+    # Python-level helpers only (not compiled code), by module and, where the module has more, by name.
+    harmless = {"_cache.py": None, "_log.py": None, "_repr.py": None, "_checks.py": None, "errors.py": None,
+                "_aot.py": None,  # EXPORTS (in the key by its repr), the type tokens
+                "forces/asfe.py": {"ASFEParameters"}}  # the warm-up's default parameters, passed as arguments
     for rel in _aot.SOURCES:
-        package = Path(rel).parent.parts
-        for node in ast.walk(ast.parse((root / rel).read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level:
-                base = package[:len(package) - node.level + 1]
-                names = [node.module] if node.module else [a.name for a in node.names]
-                for name in names:
-                    path = "/".join(base + tuple(name.split("."))) + ".py"
-                    assert path in _aot.SOURCES or path in harmless, (rel, path)
+        for path, names in _package_imports(rel, ast.parse((root / rel).read_text())):
+            if path in _aot.SOURCES:
+                continue
+            assert path in harmless, (rel, path)
+            allowed = harmless[path]
+            assert allowed is None or set(names) <= allowed, (rel, path, names)
+
+
+def test_the_import_check_sees_every_form():
+    import ast
+
+    src = ("from .x import a\nfrom ..y import b\nfrom shoulder_drake.z import c\nimport shoulder_drake.w.v\n"
+           "from . import u\nfrom shoulder_drake import _aot\nimport numpy\nfrom numba import njit\n")
+    got = _package_imports("wrapping/k.py", ast.parse(src))
+    assert got == [("wrapping/x.py", ("a",)), ("y.py", ("b",)), ("z.py", ("c",)), ("w/v.py", ()),
+                   ("wrapping/u.py", ()), ("_aot.py", ())]
 
 
 def test_covers_leaves_each_callers_numba_function():
@@ -123,9 +162,8 @@ def test_source_key_follows_the_kernel_sources(tmp_path):
     assert _aot.source_key(tmp_path) != _aot.source_key()
 
 
+@needs_built
 def test_a_module_built_from_other_sources_is_not_used(monkeypatch):
-    if _aot.built_module() is None:
-        pytest.skip("not built here")
     monkeypatch.setattr(_aot, "_MODULE_STATE", {})
     monkeypatch.setattr(_aot, "_KERNELS", {})
     monkeypatch.setattr(_aot, "source_key", lambda root=None: 12345)

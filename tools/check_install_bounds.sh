@@ -15,11 +15,13 @@
 #
 # It installs and tests the COMMITTED tree (git archive HEAD into a temporary
 # folder), so edits in progress in the working tree do not change the verdict;
-# SRC=worktree tests the working tree instead.
+# SRC=worktree tests a copy of the working tree (tracked and untracked files,
+# not the ignored ones) instead.  Either way nothing in the checkout is written
+# (the kernels are compiled into the copy).
 #
 # Usage:  tools/check_install_bounds.sh [low|high|both]       (default both)
 # Env:    LOW_DRAKE, LOW_OSQP, LOW_NUMPY  override the lowest pins (to search for a floor)
-#         TESTS  the test files to run (default the four above)
+#         TESTS  the test files to run (default the five above; tests/test_aot.py always runs)
 #         PYTHON  the interpreter for the venvs (default python3)
 #         KEEP_VENVS=1  keep the venvs (printed) instead of removing them
 # Exit status 0 only if every requested environment installs and passes.
@@ -32,7 +34,8 @@ LOW_OSQP=${LOW_OSQP:-1.0.3}
 LOW_NUMPY=${LOW_NUMPY:-1.26.4}
 PYTHON=${PYTHON:-python3}
 # shellcheck disable=SC2206
-TESTS=(${TESTS:-tests/test_forces.py tests/test_api_values.py tests/test_contact.py tests/test_sdf.py})
+TESTS=(${TESTS:-tests/test_forces.py tests/test_api_values.py tests/test_contact.py tests/test_sdf.py tests/test_aot.py})
+case " ${TESTS[*]} " in *" tests/test_aot.py "*) ;; *) TESTS+=(tests/test_aot.py) ;; esac
 # Files are read as UTF-8 whatever the locale (a bare C locale would make Python read ASCII).
 export PYTHONUTF8=1
 WHICH=${1:-both}
@@ -40,12 +43,15 @@ case "$WHICH" in low|high|both) ;; *) echo "usage: $0 [low|high|both]" >&2; exit
 
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/sd_bounds.XXXXXX")
 [ "${KEEP_VENVS:-0}" = 1 ] || trap 'rm -rf "$WORK"' EXIT
+mkdir "$WORK/src"
 if [ "${SRC:-head}" = head ]; then
-    mkdir "$WORK/src"
     git -C "$ROOT" archive HEAD | tar -x -C "$WORK/src"
     echo "== testing commit $(git -C "$ROOT" rev-parse --short HEAD)"
-    ROOT=$WORK/src
+else
+    (cd "$ROOT" && git ls-files -z --cached --others --exclude-standard | xargs -0 tar -c) | tar -x -C "$WORK/src"
+    echo "== testing a copy of the working tree (HEAD $(git -C "$ROOT" rev-parse --short HEAD))"
 fi
+ROOT=$WORK/src
 status=0
 
 run_env() {  # name, pins...
@@ -75,7 +81,7 @@ PY
     fi
     # A private cache per environment (never the user's), as the test suite does.
     if (cd "$ROOT" && SHOULDER_DRAKE_TEST_CACHE= SHOULDER_DRAKE_REQUIRE_AOT=1 "$venv/bin/python" -m pytest -q \
-            -p no:cacheprovider "${TESTS[@]}" tests/test_aot.py); then
+            -p no:cacheprovider "${TESTS[@]}"); then
         echo "== $name: PASSED"
     else
         echo "== $name: TESTS FAILED"; status=1

@@ -13,6 +13,17 @@ segments at that pose, Fmax-weighted like the verdict:
   (r . e) e|``), which bounds a segment that leaves the humerus at its
   insertion however it runs beyond.  Short of the band edge: no routing of
   the thesis's attachments reaches the band.
+* ``routable_lo_mm``, ``routable_hi_mm`` and ``routable``: the range the
+  muscle's value can take over every routing of its segments over this
+  model's bodies -- its straight segments fixed at their value (a straight
+  line that touches nothing is the shortest path between its attachments,
+  so every correct wrapping over the same bodies gives it), each other
+  segment anywhere within its insertion reach -- and whether the band
+  meets it.  Where it does not, the band is out of reach without other
+  attachments or other bodies (a thorax, a sheath).
+
+The summary line per plane gives the *ceiling*: the pairs in band now plus
+the misses the band is within reach of, against issue 12's 70 %.
 
 Writes ``moment_arm_reach.csv`` into ``--out`` (default
 ``analysis/figures/moment_arm_bands``) and prints the table.
@@ -52,20 +63,33 @@ def main(argv=None) -> int:
         ins = np.array([p.points[0] for p in paths])  # (k, 3) the insertions in J
         reach = np.linalg.norm(ins - (ins @ e)[:, None] * e, axis=1)
         bound = float(f @ reach / f.sum())
+        arm = np.array([p.moment_arm_vector_m @ e for p in paths])
+        lo = float(f @ np.where(straight > 0, arm, -reach) / f.sum())
+        hi = float(f @ np.where(straight > 0, arm, reach) / f.sum())
         rows.append({"plane": r.plane, "muscle": r.muscle, "angle_deg": round(math.degrees(r.angle_rad)),
                      "model_mm": r.model_m * 1e3, "band_edge_mm": need * 1e3,
                      "straight_share": float(f @ straight / f.sum()), "insertion_reach_mm": bound * 1e3,
-                     "reachable": bound >= abs(need)})
+                     "reachable": bound >= abs(need), "routable_lo_mm": lo * 1e3, "routable_hi_mm": hi * 1e3,
+                     "routable": lo <= r.band_hi_m and hi >= r.band_lo_m})
     with open(args.out / "moment_arm_reach.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["muscle"])
         w.writeheader()
         w.writerows(rows)
-    print("| plane | muscle | angle | model mm | band edge mm | straight share | insertion reach mm |")
-    print("|---|---|---|---|---|---|---|")
+    print("| plane | muscle | angle | model mm | band edge mm | straight share | insertion reach mm | "
+          "any routing, mm |")
+    print("|---|---|---|---|---|---|---|---|")
     for x in rows:
         print(f"| {x['plane']} | {x['muscle']} | {x['angle_deg']}° | {x['model_mm']:+.1f} | "
               f"{x['band_edge_mm']:+.1f} | "
-              f"{x['straight_share']:.2f} | {x['insertion_reach_mm']:.1f}{'' if x['reachable'] else ' (short)'} |")
+              f"{x['straight_share']:.2f} | {x['insertion_reach_mm']:.1f}{'' if x['reachable'] else ' (short)'} | "
+              f"{x['routable_lo_mm']:+.1f} to {x['routable_hi_mm']:+.1f}{'' if x['routable'] else ' (out of reach)'} |")
+    print()
+    for plane in check.planes:
+        k, n = check.count(plane)
+        within = sum(1 for x in rows if x["plane"] == plane and x["routable"])
+        print(f"{plane}: {k}/{n} in band now; ceiling over every routing of these attachments over these bodies "
+              f"{k + within}/{n} ({100 * (k + within) / n:.0f} %; {sum(1 for x in rows if x['plane'] == plane) - within} "
+              f"misses out of reach)")
     return 0
 
 

@@ -133,7 +133,7 @@ def machine_key() -> int | None:
 
         feats = sorted(k for k, on in llvm.get_host_cpu_features().items() if on)
         text = "\n".join([platform.machine(), "llvm", llvm.get_host_cpu_name(), *feats])
-    except Exception:  # noqa: BLE001 - no llvmlite, or it cannot tell: the kernel's own report instead
+    except Exception:  # noqa: BLE001 - no llvmlite, or it cannot tell: the operating system's report instead
         found = []
         try:
             with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:

@@ -87,12 +87,18 @@ def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbos
     for var in ("SHOULDER_DRAKE_CACHE", "NUMBA_CACHE_DIR"):
         if var not in os.environ:
             scratch[var] = os.environ[var] = tempfile.mkdtemp(prefix="shoulder_drake_build_")
+    # numba's pycc leaves its C file and object in the temporary folder (it removes neither): give it one of
+    # ours for the build, removed after.
+    tmp, before = tempfile.mkdtemp(prefix="shoulder_drake_build_"), tempfile.tempdir
+    tempfile.tempdir = tmp
     try:
         return _build(Path(out), cpu or os.environ.get("SHOULDER_DRAKE_AOT_CPU", "generic"), force, verbose)
     finally:
+        tempfile.tempdir = before
         for var, d in scratch.items():
             os.environ.pop(var, None)
             shutil.rmtree(d, ignore_errors=True)
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _build(out: Path, cpu: str, force: bool, verbose: bool) -> Path:

@@ -33,12 +33,10 @@ class CustomBuildHook(BuildHookInterface):
             return
         package = Path(self.root) / "shoulder_drake"
         editable = version == "editable"  # an editable install finds the module in the source folder
-        # Scratch: the wheel's module, and the compiler's temporary files (numba's pycc leaves its C file and
-        # object behind in TMPDIR), removed in finalize.
-        self._scratch = tempfile.mkdtemp(prefix="shoulder_drake_aot_")
-        out = package if editable else Path(self._scratch) / "out"
-        (Path(self._scratch) / "tmp").mkdir()
-        env = dict(os.environ, TMPDIR=str(Path(self._scratch) / "tmp"), PYTHONDONTWRITEBYTECODE="1")
+        if not editable:  # the wheel's module is built in a scratch folder, removed in finalize
+            self._scratch = tempfile.mkdtemp(prefix="shoulder_drake_aot_")
+        out = package if editable else Path(self._scratch)
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")  # no __pycache__ left in the source tree
         target = out / f"_aot_kernels{sysconfig.get_config_var('EXT_SUFFIX')}"
         self.app.display_info("shoulder_drake: compiling the kernels ahead of time (numba pycc, ~20-40 s) ...")
         try:

@@ -19,7 +19,7 @@ platform); a module built for one machine's CPU (``SHOULDER_DRAKE_AOT_CPU=host``
 records that machine (:func:`machine_key`) and is used only there.  The
 module also records numpy's major version: numpy 1 and 2 differ in their C
 layout, and a module built against one gives wrong answers under the other
-(measured), so the key (:func:`source_key`) carries it.
+(measured), so a module for another numpy (:func:`numpy_major`) is not used.
 
 Argument types, one token each: ``f8``, ``i8``, ``b1`` scalars;
 ``f8:2`` a C-contiguous float64 array of 2 dimensions (``w``: the kernel
@@ -111,12 +111,11 @@ def numpy_major() -> int:
 
 
 def source_key(root: Path = _HERE) -> int:
-    """63-bit hash of :data:`SOURCES` (their bytes), :data:`EXPORTS` and numpy's major version: what a built module
-    must match."""
-    h = hashlib.sha256(f"numpy {numpy_major()}\n{EXPORTS!r}\n".encode())
-    for rel in SOURCES:
-        h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
-    return int.from_bytes(h.digest()[:8], "little") >> 1
+    """63-bit hash of :data:`SOURCES` (their bytes) and :data:`EXPORTS`: what a built module must match (numpy's
+    version and the CPU are recorded and checked apart, :func:`numpy_major`, :func:`machine_key`)."""
+    text = [f"{EXPORTS!r}\n".encode()]
+    text += [rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0" for rel in SOURCES]
+    return _key(b"".join(text))
 
 
 def machine_key() -> int | None:
@@ -219,7 +218,6 @@ def built_module() -> Any | None:
             mod = importlib.import_module(f"{__package__}.{MODULE}")
         except Exception as exc:  # noqa: BLE001 - ImportError, or a broken file's own error: numba instead
             why = f"not built or not loadable ({type(exc).__name__}: {exc})"
-            mod = None
         else:
             why = _stale(mod)
             stale = bool(why)

@@ -83,22 +83,21 @@ def build(out: Path = _HERE, cpu: str | None = None, force: bool = False, verbos
     force : bool
         Rebuild even if the module there was built from these sources, numpy and CPU.
     """
-    scratch = {}  # the package's caches while its modules are imported here, removed (and unset) after
-    for var in ("SHOULDER_DRAKE_CACHE", "NUMBA_CACHE_DIR"):
-        if var not in os.environ:
-            scratch[var] = os.environ[var] = tempfile.mkdtemp(prefix="shoulder_drake_build_")
-    # numba's pycc leaves its C file and object in the temporary folder (it removes neither): give it one of
-    # ours for the build, removed after.
-    tmp, before = tempfile.mkdtemp(prefix="shoulder_drake_build_"), tempfile.tempdir
-    tempfile.tempdir = tmp
+    # One scratch folder, removed after: the package's caches while its modules are imported here (unless set),
+    # and the temporary folder of numba's pycc, which leaves its C file and object behind.
+    scratch, before = Path(tempfile.mkdtemp(prefix="shoulder_drake_build_")), tempfile.tempdir
+    unset = [var for var in ("SHOULDER_DRAKE_CACHE", "NUMBA_CACHE_DIR") if var not in os.environ]
+    for var in unset:
+        os.environ[var] = str(scratch / var.lower())
+    (scratch / "tmp").mkdir()
+    tempfile.tempdir = str(scratch / "tmp")
     try:
         return _build(Path(out), cpu or os.environ.get("SHOULDER_DRAKE_AOT_CPU", "generic"), force, verbose)
     finally:
         tempfile.tempdir = before
-        for var, d in scratch.items():
+        for var in unset:
             os.environ.pop(var, None)
-            shutil.rmtree(d, ignore_errors=True)
-        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _build(out: Path, cpu: str, force: bool, verbose: bool) -> Path:

@@ -402,6 +402,7 @@ def test_stability_table_is_cached_and_reproducible(plant, tmp_path, monkeypatch
     assert len(list((tmp_path / "stability").glob("row_*.json"))) == 2
     again = stability_table(cp, [300.0, 60.0], angles_deg=(0, 90), frame=frame)
     assert all(r.wall_time_s == 0.0 for r in again)
+    assert all(np.all(r.contact_queries == 0) for r in again) and all(np.all(r.contact_queries > 0) for r in first)
     assert np.array_equal(again[1].ratios, first[0].ratios) and np.array_equal(again[0].ratios, first[1].ratios)
     # Same numbers as the uncached call in the model's own frame, and the ratio falls with compression.
     assert np.array_equal(stability_ratios(plant, 60.0, angles_deg=(0, 90)).ratios, first[0].ratios)
@@ -420,10 +421,33 @@ def test_broyden_update_satisfies_the_secant_equation():
     assert np.allclose(res.J @ (res.x - x0), r(res.x)[0] - r(x0)[0], rtol=1e-12, atol=1e-12)
 
 
+class _CountingPlant:
+    """A plant whose contact evaluations are counted (everything else is the plant's own)."""
+
+    def __init__(self, cp):
+        self._cp, self.calls = cp, 0
+
+    def __getattr__(self, name):
+        return getattr(self._cp, name)
+
+    def contact(self):
+        self.calls += 1
+        return self._cp.contact()
+
+
+@pytest.mark.parametrize("method", ["displacement", "force"])
+def test_stability_ratios_count_their_contact_queries(plant, method):
+    counted = _CountingPlant(plant)
+    r = stability_ratios(counted, 50.0, angles_deg=(0.0, 90.0), method=method)
+    assert r.contact_queries.dtype.kind == "i" and np.all(r.contact_queries > 0)
+    assert int(r.contact_queries.sum()) == counted.calls
+    assert np.array_equal(r.ratios, stability_ratios(plant, 50.0, angles_deg=(0.0, 90.0), method=method).ratios)
+
+
 def test_stability_ratios_to_dict():
     r = StabilityRatios(names=("superior", "anterior"), angles_rad=np.radians([0.0, 90.0]),
                         ratios=np.array([0.6, 0.3]), peak_translation_m=np.array([np.nan, np.nan]),
-                        compression_N=50.0, method="force", wall_time_s=0.0)
+                        compression_N=50.0, method="force", wall_time_s=0.0, contact_queries=np.array([9, 9]))
     assert r.to_dict() == {"directions": {"superior": 0.6, "anterior": 0.3}, "compression_N": 50.0, "method": "force"}
 
 
@@ -447,7 +471,7 @@ def test_damaged_stability_rows_are_rebuilt(plant, tmp_path, monkeypatch, warnin
 
     def fake_job(cp, job):  # the cache is under test, not the ratios: a cheap stand-in for one direction
         calls.append(job)
-        return 0.25 + job[0], 1e-3
+        return 0.25 + job[0], 1e-3, 7
 
     monkeypatch.setattr(stability, "_ratio_job", fake_job)
     angles = (0.0, 90.0)

@@ -9,7 +9,7 @@ import numpy as np
 from ..anatomy.model import load_anatomy
 from .equilibrium import solve_equilibrium
 from .plant import build_plant
-from .stability import stability_ratios
+from .stability import stability_ratios, stability_table
 
 
 def bench_contact() -> dict:
@@ -22,6 +22,13 @@ def bench_contact() -> dict:
     * ``equilibrium_warm_ms``: median of 10 equilibria with the load changed
       by 2 % each time, warm-started from the previous solution.
     * ``stability_sweep_s``: eight-direction stability ratios, 2 processes.
+    * ``contact_query_ms_50N`` / ``_600N``: median of 40 Drake contact evaluations (the hydroelastic
+      contact surface and its force, one process) at the seat under 50 N and 600 N compression, moved
+      1 nm apart so none is read back from the context's cache.
+    * ``stability_table_s``, ``stability_table_queries``: the study's stability table (the four
+      compressions of :data:`~shoulder_drake.studies.STABILITY_COMPRESSIONS_N` by eight directions,
+      not cached, 2 processes) and the contact evaluations its sweeps made: with the per-query times
+      above, what bounds ``bench study`` (see the README's speed table).
     """
     a = load_anatomy()
     build_plant(a)  # imports and first-use costs
@@ -39,14 +46,38 @@ def bench_contact() -> dict:
         e = solve_equilibrium(cp, np.eye(3), F * (1 + 0.02 * (k + 1)), p0=e.translation_J_m, J0=e.jacobian)
         warm.append(time.perf_counter() - t0)
     r = stability_ratios(cp, processes=2)
+    query_ms = {c: _query_ms(cp, c) for c in (50.0, 600.0)}
+    from ..studies.elevation import STABILITY_COMPRESSIONS_N  # the study's table (a benchmark may look ahead)
+
+    t0 = time.perf_counter()
+    table = stability_table(cp, STABILITY_COMPRESSIONS_N, processes=2, cache=False)
+    table_s = time.perf_counter() - t0
     return {
         "build_s": build,
         "equilibrium_cold_s": cold,
         "equilibrium_warm_ms": float(np.median(warm) * 1e3),
         "stability_sweep_s": r.wall_time_s,
+        "stability_sweep_queries": int(r.contact_queries.sum()),
+        "contact_query_ms_50N": query_ms[50.0],
+        "contact_query_ms_600N": query_ms[600.0],
+        "stability_table_s": table_s,
+        "stability_table_queries": int(sum(row.contact_queries.sum() for row in table)),
         "equilibrium_status": e.status,
         "stability_ratios": r.as_dict(),
     }
+
+
+def _query_ms(cp, compression_N: float, n: int = 40) -> float:
+    """Median ms of one contact evaluation at the seat under ``compression_N`` (along -n, no shear)."""
+    normal = cp.articular.normal
+    seat = solve_equilibrium(cp, np.eye(3), -compression_N * normal, details=False).translation_J_m
+    times = []
+    for k in range(n):
+        cp.set_pose(np.eye(3), seat + 1e-9 * k * normal)
+        t0 = time.perf_counter()
+        cp.contact()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
 
 
 __all__ = ["bench_contact"]

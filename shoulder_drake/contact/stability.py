@@ -52,6 +52,10 @@ DEFAULT_COMPRESSION_N = 50.0
 METHODS = ("displacement", "force")
 #: The default protocol of the ratio functions.
 DEFAULT_METHOD = "displacement"
+#: m: the displacement sweep's step and its farthest translation; the force bisection's translation
+#: bound and its number of halvings (the defaults of :func:`displacement_ratio` / :func:`force_ratio`).
+STEP_M, MAX_TRANSLATION_M = 5e-4, 1.2e-2
+FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS = 6e-3, 12
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -64,6 +68,8 @@ class StabilityRatios:
     peak_translation_m : (k,) m, tangential translation at the peak (displacement method; NaN for force)
     compression_N : N; method : ``displacement`` or ``force``
     wall_time_s : s (0 for rows read from the cache)
+    contact_queries : (k,) int, the Drake contact evaluations each direction's sweep made (what the
+        ratios cost: about 30 per direction; 0 for rows read from the cache)
     """
 
     names: tuple[str, ...]
@@ -73,6 +79,7 @@ class StabilityRatios:
     compression_N: float
     method: str
     wall_time_s: float
+    contact_queries: np.ndarray
 
     __repr__ = summary_repr
 
@@ -103,7 +110,8 @@ def _direction(cp: ContactPlant, angle: float, frame=None) -> np.ndarray:
 
 
 def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
-                       step_m: float = 5e-4, max_translation_m: float = 1.2e-2, frame=None) -> tuple[float, float]:
+                       step_m: float = STEP_M, max_translation_m: float = MAX_TRANSLATION_M,
+                       frame=None) -> tuple[float, float]:
     """(peak shear / compression, tangential translation at the peak, m) in one direction.
 
     At each imposed translation delta along the direction d, the normal
@@ -121,12 +129,22 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     version or inclination pass the *intact* frame, so the load stays put
     while the socket turns.
     """
+    best, best_delta, _ = _displacement_sweep(cp, angle, compression_N, step_m, max_translation_m, frame)
+    return best, best_delta
+
+
+def _displacement_sweep(cp: ContactPlant, angle: float, compression_N: float, step_m: float,
+                        max_translation_m: float, frame) -> tuple[float, float, int]:
+    """:func:`displacement_ratio`'s (ratio, peak translation m) and the contact queries the sweep made."""
     C = positive("compression_N", compression_N)
     n = _frame(cp, frame)[0]
     d = _direction(cp, angle, frame)
     e = np.cross(n, d)
+    queries = 0
 
     def g(delta: float, x: np.ndarray):
+        nonlocal queries
+        queries += 1
         cp.set_pose(np.eye(3), delta * d + x[0] * n + x[1] * e)
         F, _ = cp.contact()
         return np.array([F @ n - C, F @ e]), F
@@ -186,36 +204,45 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
         elif falling(F):
             break
         delta += step_m
-    return best, best_delta
+    return best, best_delta, queries
 
 
 def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
-                max_translation_m: float = 6e-3, iterations: int = 12) -> float:
+                max_translation_m: float = FORCE_MAX_TRANSLATION_M, iterations: int = FORCE_ITERATIONS) -> float:
     """Largest shear / compression with a static equilibrium (bisection on the shear; ``angle`` in rad)."""
+    return _force_sweep(cp, angle, compression_N, max_translation_m, iterations)[0]
+
+
+def _force_sweep(cp: ContactPlant, angle: float, compression_N: float, max_translation_m: float,
+                 iterations: int) -> tuple[float, int]:
+    """:func:`force_ratio`'s ratio and the contact queries its equilibria made."""
     C = positive("compression_N", compression_N)
     n = cp.articular.normal
     d = _direction(cp, angle)
     lo, hi = 0.0, 1.5
     seed = solve_equilibrium(cp, np.eye(3), -C * n, details=False)
     p0, J0, F0 = seed.translation_J_m, seed.jacobian, seed.contact_force_J_N
+    queries = seed.evaluations
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = solve_equilibrium(cp, np.eye(3), -C * n + mid * C * d, p0=p0, J0=J0, details=False,
                               max_translation_m=max_translation_m, max_iterations=60,
                               contact0_J_N=F0 if np.all(np.isfinite(F0)) else None)
+        queries += e.evaluations
         if e.status == SEATED:
             lo, p0, J0, F0 = mid, e.translation_J_m, e.jacobian, e.contact_force_J_N
         else:
             hi = mid
-    return lo
+    return lo, queries
 
 
-def _ratio_job(cp: ContactPlant, job: tuple) -> tuple[float, float]:
-    """One direction of one row: (ratio, peak translation m or NaN), in a pool worker or here."""
+def _ratio_job(cp: ContactPlant, job: tuple) -> tuple[float, float, int]:
+    """One direction of one row: (ratio, peak translation m or NaN, contact queries), in a pool worker or here."""
     angle, C, method, frame = job
     if method == "displacement":
-        return displacement_ratio(cp, angle, C, frame=frame)
-    return force_ratio(cp, angle, C), float("nan")
+        return _displacement_sweep(cp, angle, C, STEP_M, MAX_TRANSLATION_M, frame)
+    ratio, queries = _force_sweep(cp, angle, C, FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS)
+    return ratio, float("nan"), queries
 
 
 def _names(angles: np.ndarray) -> tuple[str, ...]:
@@ -300,7 +327,8 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
             rows[c] = StabilityRatios(names=names, angles_rad=angles, ratios=np.array(d["ratios"], float),
                                       peak_translation_m=np.array(peaks, float) if peaks is not None
                                       else np.full(len(angles), np.nan),
-                                      compression_N=c, method=method, wall_time_s=0.0)
+                                      compression_N=c, method=method, wall_time_s=0.0,
+                                      contact_queries=np.zeros(len(angles), int))
     todo = [c for c in Cs if c not in rows]
     if todo:
         t0 = time.perf_counter()
@@ -310,12 +338,15 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
             out = map_jobs(_ratio_job, jobs, state=cp, processes=processes, on_result=lambda i, r: bar.advance())
         finally:
             bar.close()
-        wall = (time.perf_counter() - t0) / len(todo)
+        elapsed = time.perf_counter() - t0
+        wall = elapsed / len(todo)
+        log.debug("stability table: %d rows, %d directions, %d contact queries in %.2f s", len(todo), len(angles),
+                  sum(x[2] for x in out), elapsed)
         for i, c in enumerate(todo):
             o = out[i * len(angles):(i + 1) * len(angles)]
             r = StabilityRatios(names=names, angles_rad=angles, ratios=np.array([x[0] for x in o]),
                                 peak_translation_m=np.array([x[1] for x in o]), compression_N=c, method=method,
-                                wall_time_s=wall)
+                                wall_time_s=wall, contact_queries=np.array([x[2] for x in o], int))
             rows[c] = r
             if cache:
                 payload = {"compression_N": c, "method": method, "ratios": r.ratios.tolist(),

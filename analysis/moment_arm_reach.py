@@ -25,6 +25,19 @@ segments at that pose, Fmax-weighted like the verdict:
 The summary line per plane gives the *ceiling*: the pairs in band now plus
 the misses the band is within reach of, against issue 12's 70 %.
 
+``--thorax STL`` asks whether a thorax body would raise that ceiling.  The
+mesh, in the MoBL-ARMS thorax frame (``../shared/data/bones/thorax.stl``,
+MyoSuite's copy), is placed in J through the source model's chain at its
+neutral posture (:data:`P_THORAX_SC_M`, :data:`P_CLAVICLE_AC_M`: every
+rotation zero, so the scapula mesh frame is parallel to the thorax's) and
+this anatomy's scapula registration.  It prints how the warped scapula and
+the thoracic origins sit on it, and for each miss the deepest point of its
+straight segments inside the thorax: a straight segment that stays outside
+it is still the shortest path with the thorax added, so its pair's
+ceiling is unchanged; one that dips in by h at a distance s from the
+insertion turns its line by about h / s, which moves its moment arm by at
+most about its insertion reach times h / s (the column ``thorax_shift_mm``).
+
 Writes ``moment_arm_reach.csv`` into ``--out`` (default
 ``analysis/figures/moment_arm_bands``) and prints the table.
 """
@@ -43,12 +56,61 @@ from shoulder_drake.wrapping.bands import moment_arm_bands
 from shoulder_drake.wrapping.bands_rules import MUSCLE_GROUPS
 
 
+#: The MoBL-ARMS chain from the thorax to the scapula at its neutral posture, m: the sternoclavicular
+#: joint in the thorax frame and the acromioclavicular joint in the clavicle frame (Holzbaur et al. 2005,
+#: Saul et al. 2015), as MyoSuite's ``arm/assets/myoarm_body.xml`` (MyoHub/myo_sim, Apache-2.0) places
+#: its bodies ``clavicle`` (in its parent's axes: (0.006325, -0.02547, 0.00693)) and ``clavphant``.
+P_THORAX_SC_M = np.array([0.006325, 0.00693, 0.025465])
+P_CLAVICLE_AC_M = np.array([-0.01433, 0.02007, 0.135535])
+
+
+def thorax_in_joint_frame(a: sd.Anatomy, stl: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3) m in J, faces (f, 3)) of a thorax mesh given in the MoBL-ARMS thorax frame."""
+    import trimesh
+
+    m = trimesh.load(stl, force="mesh")
+    reg = a.registration
+    V_scapula = np.asarray(m.vertices, float) - (P_THORAX_SC_M + P_CLAVICLE_AC_M)  # parallel frames
+    return (V_scapula - reg.p_scapula_mesh_joint_center) @ reg.R_J_scapula_mesh.T, np.asarray(m.faces, np.int64)
+
+
+def depth_inside(V: np.ndarray, F: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(n,) m: how deep each point (n, 3) lies inside the mesh (negative: its clearance outside)."""
+    import igl
+
+    d = np.sqrt(igl.point_mesh_squared_distance(q, V, F)[0])
+    return np.where(igl.fast_winding_number(V, F, q) > 0.5, d, -d)
+
+
+def straight_dip(V: np.ndarray, F: np.ndarray, p) -> tuple[float, float]:
+    """(deepest point of a straight path inside the mesh, m; its distance from the insertion, m)."""
+    t = np.linspace(0.0, 1.0, 201)[:, None]
+    q = (1 - t) * p.points[0] + t * p.points[-1]
+    h = depth_inside(V, F, q)
+    k = int(np.argmax(h))
+    return float(h[k]), float(np.linalg.norm(q[k] - p.points[0]))
+
+
+def report_thorax(a: sd.Anatomy, V: np.ndarray, F: np.ndarray) -> None:
+    """How the scapula and the thoracic origins sit on the thorax."""
+    h = depth_inside(V, F, np.asarray(a.scapula.vertices, float))
+    print(f"thorax: {int((h > 0).sum())} of {len(h)} scapula vertices inside it (deepest {h.max() * 1e3:.1f} mm); "
+          "thoracic origins from its surface: " + ", ".join(
+              f"{m.id} {depth_inside(V, F, m.p_J_origin[None])[0] * -1e3:+.1f} mm" for m in a.muscles
+              if m.origin_body == "thorax") + " (+ outside)")
+
+
 def main(argv=None) -> int:
     ap = parser(__doc__)
     ap.set_defaults(out=Path("analysis/figures/moment_arm_bands"))
+    ap.add_argument("--thorax", type=Path, default=None, metavar="STL",
+                    help="a thorax mesh in the MoBL-ARMS thorax frame: would it raise the ceiling?")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     a = sd.load_anatomy()
+    thorax = thorax_in_joint_frame(a, args.thorax) if args.thorax else None
+    if thorax is not None:
+        report_thorax(a, *thorax)
     check = moment_arm_bands(a, biceps=False)
     rows = []
     for r in check.records:
@@ -71,18 +133,30 @@ def main(argv=None) -> int:
                      "straight_share": float(f @ straight / f.sum()), "insertion_reach_mm": bound * 1e3,
                      "reachable": bound >= abs(need), "routable_lo_mm": lo * 1e3, "routable_hi_mm": hi * 1e3,
                      "routable": lo <= r.band_hi_m and hi >= r.band_lo_m})
+        if thorax is not None:
+            dips = [straight_dip(*thorax, p) + (rch,) for p, rch, st in zip(paths, reach, straight) if st > 0]
+            deep = max((d for d, _, _ in dips), default=float("nan"))
+            shift = sum(fk * rch * max(d, 0.0) / s for (d, s, rch), fk in
+                        zip(dips, [fk for fk, st in zip(f, straight) if st > 0])) / f.sum()
+            rows[-1].update(thorax_dip_mm=deep * 1e3, thorax_shift_mm=shift * 1e3)
     with open(args.out / "moment_arm_reach.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["muscle"])
         w.writeheader()
         w.writerows(rows)
+    extra = " thorax dip mm | thorax shift mm |" if thorax is not None else ""
     print("| plane | muscle | angle | model mm | band edge mm | straight share | insertion reach mm | "
-          "any routing, mm |")
-    print("|---|---|---|---|---|---|---|---|")
+          "any routing, mm |" + extra)
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if thorax is not None else ""))
     for x in rows:
+        more = ""
+        if thorax is not None:  # no straight segment: nothing for a thorax to hold fixed
+            more = (" — | — |" if math.isnan(x["thorax_dip_mm"]) else
+                    f" {x['thorax_dip_mm']:+.1f} | {x['thorax_shift_mm']:.2f} |")
         print(f"| {x['plane']} | {x['muscle']} | {x['angle_deg']}° | {x['model_mm']:+.1f} | "
               f"{x['band_edge_mm']:+.1f} | "
               f"{x['straight_share']:.2f} | {x['insertion_reach_mm']:.1f}{'' if x['reachable'] else ' (short)'} | "
-              f"{x['routable_lo_mm']:+.1f} to {x['routable_hi_mm']:+.1f}{'' if x['routable'] else ' (out of reach)'} |")
+              f"{x['routable_lo_mm']:+.1f} to {x['routable_hi_mm']:+.1f}{'' if x['routable'] else ' (out of reach)'} |"
+              + more)
     print()
     for plane in check.planes:
         k, n = check.count(plane)

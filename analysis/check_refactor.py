@@ -30,7 +30,12 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "main_job_issue13.csv"
 REFERENCE_COMMIT = "issue13"
 #: Why the reference was last rewritten.
-REFERENCE_NOTE = ("issue 12 (session 10): the one-joint model is the default -- warped scapula, articular obstacles, "
+REFERENCE_NOTE = ("Issue 14 (session 16): a stability row's sweeps start from the row's seat under the compression "
+                  "alone, with its Jacobian (TABLE_VERSION 7; the study's table 1075 -> 885 contact queries): the "
+                  "sweeps converge to the same 0.1 % of C from another start, so stability limits move <= 2.2e-4, "
+                  "forces <= 0.033 N, reactions <= 0.07 N, translations <= 0.0019 mm, contact areas <= 0.22 mm2, "
+                  "peak pressures <= 0.004 MPa. "
+                  "issue 12 (session 10): the one-joint model is the default -- warped scapula, articular obstacles, "
                   "the biceps sheath (BICL runs over the head and abducts): every force, reaction and translation "
                   "moves (ASFE reactions -10 to -25 % at 10-80 deg; README 'Results against the thesis'). "
                   "Issue 14 (session 9): the seat's line search retries a failing step on a fresh "

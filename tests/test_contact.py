@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -257,6 +258,7 @@ class _RimSocket:
 
     def __init__(self, C: float) -> None:
         self.C, self.p = C, np.zeros(3)
+        self.articular = SimpleNamespace(normal=np.array([0.0, 0.0, 1.0]))  # where the seat is pressed
 
     def set_pose(self, R_JH, p_J) -> None:
         self.p = np.asarray(p_J, float)
@@ -402,7 +404,8 @@ def test_stability_table_is_cached_and_reproducible(plant, tmp_path, monkeypatch
     assert len(list((tmp_path / "stability").glob("row_*.json"))) == 2
     again = stability_table(cp, [300.0, 60.0], angles_deg=(0, 90), frame=frame)
     assert all(r.wall_time_s == 0.0 for r in again)
-    assert all(np.all(r.contact_queries == 0) for r in again) and all(np.all(r.contact_queries > 0) for r in first)
+    assert all(np.all(r.contact_queries == 0) and r.seat_queries == 0 for r in again)
+    assert all(np.all(r.contact_queries > 0) and r.seat_queries > 0 for r in first)
     assert np.array_equal(again[1].ratios, first[0].ratios) and np.array_equal(again[0].ratios, first[1].ratios)
     # Same numbers as the uncached call in the model's own frame, and the ratio falls with compression.
     assert np.array_equal(stability_ratios(plant, 60.0, angles_deg=(0, 90)).ratios, first[0].ratios)
@@ -440,14 +443,15 @@ def test_stability_ratios_count_their_contact_queries(plant, method):
     counted = _CountingPlant(plant)
     r = stability_ratios(counted, 50.0, angles_deg=(0.0, 90.0), method=method)
     assert r.contact_queries.dtype.kind == "i" and np.all(r.contact_queries > 0)
-    assert int(r.contact_queries.sum()) == counted.calls
+    assert int(r.contact_queries.sum()) + r.seat_queries == counted.calls and r.seat_queries > 0
     assert np.array_equal(r.ratios, stability_ratios(plant, 50.0, angles_deg=(0.0, 90.0), method=method).ratios)
 
 
 def test_stability_ratios_to_dict():
     r = StabilityRatios(names=("superior", "anterior"), angles_rad=np.radians([0.0, 90.0]),
                         ratios=np.array([0.6, 0.3]), peak_translation_m=np.array([np.nan, np.nan]),
-                        compression_N=50.0, method="force", wall_time_s=0.0, contact_queries=np.array([9, 9]))
+                        compression_N=50.0, method="force", wall_time_s=0.0, contact_queries=np.array([9, 9]),
+                        seat_queries=4)
     assert r.to_dict() == {"directions": {"superior": 0.6, "anterior": 0.3}, "compression_N": 50.0, "method": "force"}
 
 

@@ -57,11 +57,11 @@ def bench_contact() -> dict:
         "equilibrium_cold_s": cold,
         "equilibrium_warm_ms": float(np.median(warm) * 1e3),
         "stability_sweep_s": r.wall_time_s,
-        "stability_sweep_queries": int(r.contact_queries.sum()),
+        "stability_sweep_queries": int(r.contact_queries.sum() + r.seat_queries),
         "contact_query_ms_50N": query_ms[50.0],
         "contact_query_ms_600N": query_ms[600.0],
         "stability_table_s": table_s,
-        "stability_table_queries": int(sum(row.contact_queries.sum() for row in table)),
+        "stability_table_queries": int(sum(row.contact_queries.sum() + row.seat_queries for row in table)),
         "equilibrium_status": e.status,
         "stability_ratios": r.as_dict(),
     }

@@ -69,7 +69,9 @@ class StabilityRatios:
     compression_N : N; method : ``displacement`` or ``force``
     wall_time_s : s (0 for rows read from the cache)
     contact_queries : (k,) int, the Drake contact evaluations each direction's sweep made (what the
-        ratios cost: about 30 per direction; 0 for rows read from the cache)
+        ratios cost: about 25 per direction; 0 for rows read from the cache)
+    seat_queries : int, those of the row's seat under the compression alone, where every direction's
+        sweep starts (0 for rows read from the cache)
     """
 
     names: tuple[str, ...]
@@ -80,6 +82,7 @@ class StabilityRatios:
     method: str
     wall_time_s: float
     contact_queries: np.ndarray
+    seat_queries: int
 
     __repr__ = summary_repr
 
@@ -118,10 +121,13 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     position z and the perpendicular in-plane position w (e = n x d) are
     solved so that the contact force presses back with C along n and has no
     component along e (the head is free to slide sideways, as in the
-    cadaver rigs): Newton on (z, w) with a finite-difference Jacobian at the
-    first step and Broyden updates (0.5 mm step limit, 30 steps, both
-    residuals below 0.1 % of C), warm-started from the previous delta.  Only
-    deltas whose solve converged count towards the peak.
+    cadaver rigs): Newton on (z, w) with Broyden updates (0.5 mm step limit,
+    30 steps, both residuals below 0.1 % of C), warm-started from the
+    previous delta.  The first delta starts from the head's seat under the
+    compression alone (:func:`_seat`, a 3-DOF equilibrium, shared by every
+    direction of a table's row) with that seat's Jacobian restricted to (z,
+    w); a seat that fails starts it from 20 um deep with a finite-difference
+    Jacobian.  Only deltas whose solve converged count towards the peak.
 
     ``angle`` is in rad (0 = superior, pi/2 = anterior).  ``frame`` = (n, s,
     a) fixes the compression axis and the shear directions (default: the
@@ -129,14 +135,41 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     version or inclination pass the *intact* frame, so the load stays put
     while the socket turns.
     """
-    best, best_delta, _ = _displacement_sweep(cp, angle, compression_N, step_m, max_translation_m, frame)
+    C = positive("compression_N", compression_N)
+    seat = _seat(cp, C, _frame(cp, frame)[0])
+    best, best_delta, _ = _displacement_sweep(cp, angle, C, step_m, max_translation_m, frame, seat)
     return best, best_delta
 
 
-def _displacement_sweep(cp: ContactPlant, angle: float, compression_N: float, step_m: float,
-                        max_translation_m: float, frame) -> tuple[float, float, int]:
-    """:func:`displacement_ratio`'s (ratio, peak translation m) and the contact queries the sweep made."""
-    C = positive("compression_N", compression_N)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
+class _Seat:
+    """The head's seat under a compression alone (no shear): where a row's sweeps start.
+
+    p_J_m : (3,) m; jacobian : (3, 3) N/m or None (the seat solve's Broyden Jacobian of the contact
+    force); force_J_N : (3,) N, the contact force there; queries : its contact evaluations; seated : it
+    converged
+    """
+
+    p_J_m: np.ndarray
+    jacobian: np.ndarray | None
+    force_J_N: np.ndarray
+    queries: int
+    seated: bool
+
+    __repr__ = summary_repr
+
+
+def _seat(cp: ContactPlant, C: float, n: np.ndarray) -> _Seat:
+    """The seat under ``C`` N along ``-n`` (a row computes it once for all its directions)."""
+    e = solve_equilibrium(cp, np.eye(3), -C * np.asarray(n, float), details=False)
+    return _Seat(p_J_m=np.array(e.translation_J_m), jacobian=None if e.jacobian is None else np.array(e.jacobian),
+                 force_J_N=np.array(e.contact_force_J_N), queries=int(e.evaluations), seated=e.status == SEATED)
+
+
+def _displacement_sweep(cp: ContactPlant, angle: float, C: float, step_m: float, max_translation_m: float,
+                        frame, seat: _Seat) -> tuple[float, float, int]:
+    """:func:`displacement_ratio`'s (ratio, peak translation m) from ``seat``, and the contact queries the
+    sweep made (the seat's not included)."""
     n = _frame(cp, frame)[0]
     d = _direction(cp, angle, frame)
     e = np.cross(n, d)
@@ -154,11 +187,14 @@ def _displacement_sweep(cp: ContactPlant, angle: float, compression_N: float, st
                               max_iterations=30, jacobian=J0, fd_steps=(5e-6, 5e-6), step_limits=5e-4,
                               check_last=False)
 
-    x = np.array([-2e-5, 0.0])
+    if seat.seated and seat.jacobian is not None:  # the seat, held at delta = 0 (its d component dropped)
+        B = np.column_stack([n, e])
+        x, J = np.array([seat.p_J_m @ n, seat.p_J_m @ e]), B.T @ seat.jacobian @ B
+    else:
+        x, J = np.array([-2e-5, 0.0]), None
     x_prev = None
     x_ok = x.copy()  # the last converged (z, w): a failed solve restarts from it, not from where it stopped
     delta_ok = 0.0
-    J = None
     best, best_delta, delta = 0.0, 0.0, 0.0
 
     def falling(F: np.ndarray) -> bool:
@@ -210,19 +246,19 @@ def _displacement_sweep(cp: ContactPlant, angle: float, compression_N: float, st
 def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
                 max_translation_m: float = FORCE_MAX_TRANSLATION_M, iterations: int = FORCE_ITERATIONS) -> float:
     """Largest shear / compression with a static equilibrium (bisection on the shear; ``angle`` in rad)."""
-    return _force_sweep(cp, angle, compression_N, max_translation_m, iterations)[0]
-
-
-def _force_sweep(cp: ContactPlant, angle: float, compression_N: float, max_translation_m: float,
-                 iterations: int) -> tuple[float, int]:
-    """:func:`force_ratio`'s ratio and the contact queries its equilibria made."""
     C = positive("compression_N", compression_N)
+    return _force_sweep(cp, angle, C, max_translation_m, iterations, _seat(cp, C, cp.articular.normal))[0]
+
+
+def _force_sweep(cp: ContactPlant, angle: float, C: float, max_translation_m: float, iterations: int,
+                 seat: _Seat) -> tuple[float, int]:
+    """:func:`force_ratio`'s ratio, bisected from ``seat`` (under ``C`` along the articular normal), and
+    the contact queries its equilibria made (the seat's not included)."""
     n = cp.articular.normal
     d = _direction(cp, angle)
     lo, hi = 0.0, 1.5
-    seed = solve_equilibrium(cp, np.eye(3), -C * n, details=False)
-    p0, J0, F0 = seed.translation_J_m, seed.jacobian, seed.contact_force_J_N
-    queries = seed.evaluations
+    p0, J0, F0 = seat.p_J_m, seat.jacobian, seat.force_J_N
+    queries = 0
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = solve_equilibrium(cp, np.eye(3), -C * n + mid * C * d, p0=p0, J0=J0, details=False,
@@ -236,12 +272,23 @@ def _force_sweep(cp: ContactPlant, angle: float, compression_N: float, max_trans
     return lo, queries
 
 
+def _seat_normal(cp: ContactPlant, method: str, frame) -> np.ndarray:
+    """The compression axis of a row's seat: the frame's (displacement) or the articular normal (force)."""
+    return _frame(cp, frame)[0] if method == "displacement" else cp.articular.normal
+
+
+def _seat_job(cp: ContactPlant, job: tuple) -> _Seat:
+    """The seat of one row, ``job`` = (compression N, its axis (3,)), in a pool worker or here."""
+    C, n = job
+    return _seat(cp, C, n)
+
+
 def _ratio_job(cp: ContactPlant, job: tuple) -> tuple[float, float, int]:
     """One direction of one row: (ratio, peak translation m or NaN, contact queries), in a pool worker or here."""
-    angle, C, method, frame = job
+    angle, C, method, frame, seat = job
     if method == "displacement":
-        return _displacement_sweep(cp, angle, C, STEP_M, MAX_TRANSLATION_M, frame)
-    ratio, queries = _force_sweep(cp, angle, C, FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS)
+        return _displacement_sweep(cp, angle, C, STEP_M, MAX_TRANSLATION_M, frame, seat)
+    ratio, queries = _force_sweep(cp, angle, C, FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS, seat)
     return ratio, float("nan"), queries
 
 
@@ -269,7 +316,7 @@ def stability_ratios(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSIO
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
-TABLE_VERSION = 6  # 6: a sweep past its peak ends at a failed solve whose force already shows the fall
+TABLE_VERSION = 7  # 7: a row's sweeps start from its seat under the compression alone (18 % fewer queries)
 
 
 def _row_entry(cp: ContactPlant, c: float, method: str, angles: np.ndarray, fr) -> str:
@@ -328,11 +375,14 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
                                       peak_translation_m=np.array(peaks, float) if peaks is not None
                                       else np.full(len(angles), np.nan),
                                       compression_N=c, method=method, wall_time_s=0.0,
-                                      contact_queries=np.zeros(len(angles), int))
+                                      contact_queries=np.zeros(len(angles), int), seat_queries=0)
     todo = [c for c in Cs if c not in rows]
     if todo:
         t0 = time.perf_counter()
-        jobs = [(float(a), c, method, fr) for c in todo for a in angles]
+        # Each row's seat first, once for all its directions (they all start from it).
+        n_seat = _seat_normal(cp, method, fr)
+        seats = map_jobs(_seat_job, [(c, n_seat) for c in todo], state=cp, processes=processes)
+        jobs = [(float(a), c, method, fr, seat) for c, seat in zip(todo, seats) for a in angles]
         bar = Bar(len(jobs), desc="stability table", show=len(todo) > 1, logger=log)
         try:
             out = map_jobs(_ratio_job, jobs, state=cp, processes=processes, on_result=lambda i, r: bar.advance())
@@ -341,12 +391,13 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
         elapsed = time.perf_counter() - t0
         wall = elapsed / len(todo)
         log.debug("stability table: %d rows, %d directions, %d contact queries in %.2f s", len(todo), len(angles),
-                  sum(x[2] for x in out), elapsed)
-        for i, c in enumerate(todo):
+                  sum(x[2] for x in out) + sum(st.queries for st in seats), elapsed)
+        for i, (c, seat) in enumerate(zip(todo, seats)):
             o = out[i * len(angles):(i + 1) * len(angles)]
             r = StabilityRatios(names=names, angles_rad=angles, ratios=np.array([x[0] for x in o]),
                                 peak_translation_m=np.array([x[1] for x in o]), compression_N=c, method=method,
-                                wall_time_s=wall, contact_queries=np.array([x[2] for x in o], int))
+                                wall_time_s=wall, contact_queries=np.array([x[2] for x in o], int),
+                                seat_queries=seat.queries)
             rows[c] = r
             if cache:
                 payload = {"compression_N": c, "method": method, "ratios": r.ratios.tolist(),

@@ -25,18 +25,24 @@ segments at that pose, Fmax-weighted like the verdict:
 The summary line per plane gives the *ceiling*: the pairs in band now plus
 the misses the band is within reach of, against issue 12's 70 %.
 
-``--thorax STL`` asks whether a thorax body would raise that ceiling.  The
+``--thorax STL`` asks whether a thorax would raise that ceiling.  The
 mesh, in the MoBL-ARMS thorax frame (``../shared/data/bones/thorax.stl``,
 MyoSuite's copy), is placed in J through the source model's chain at its
 neutral posture (:data:`P_THORAX_SC_M`, :data:`P_CLAVICLE_AC_M`: every
-rotation zero, so the scapula mesh frame is parallel to the thorax's) and
-this anatomy's scapula registration.  It prints how the warped scapula and
-the thoracic origins sit on it, and for each miss the deepest point of its
-straight segments inside the thorax: a straight segment that stays outside
-it is still the shortest path with the thorax added, so its pair's
-ceiling is unchanged; one that dips in by h at a distance s from the
-insertion turns its line by about h / s, which moves its moment arm by at
-most about its insertion reach times h / s (the column ``thorax_shift_mm``).
+girdle rotation zero, so the scapula mesh frame is parallel to the
+thorax's) and this anatomy's scapula registration.  Two obstacles are
+asked about: the bone (the open mesh of ribs and sternum: a point is
+inside by its winding number, so only inside a rib counts) and the chest
+wall's envelope (the mesh's convex hull, an upper bound on the chest).  It
+prints how the warped scapula and the thoracic origins sit on each, and for
+each miss the deepest point of its straight segments inside each
+(``thorax_dip_mm``, ``chest_dip_mm``).  A straight segment that stays
+outside an obstacle is still the shortest path with it added, so its pair
+cannot move; one that dips in by h at a distance s from the insertion must
+turn by at least about h / s to pass round it, a shift of the muscle's
+value of the order of its insertion reach times h / s (``chest_shift_mm``,
+an estimate, not a bound).  ``routable_chest`` and the last summary line
+redo the ceiling with every segment that enters the envelope set free.
 
 Writes ``moment_arm_reach.csv`` into ``--out`` (default
 ``analysis/figures/moment_arm_bands``) and prints the table.
@@ -56,22 +62,28 @@ from shoulder_drake.wrapping.bands import moment_arm_bands
 from shoulder_drake.wrapping.bands_rules import MUSCLE_GROUPS
 
 
-#: The MoBL-ARMS chain from the thorax to the scapula at its neutral posture, m: the sternoclavicular
-#: joint in the thorax frame and the acromioclavicular joint in the clavicle frame (Holzbaur et al. 2005,
-#: Saul et al. 2015), as MyoSuite's ``arm/assets/myoarm_body.xml`` (MyoHub/myo_sim, Apache-2.0) places
-#: its bodies ``clavicle`` (in its parent's axes: (0.006325, -0.02547, 0.00693)) and ``clavphant``.
+#: The MoBL-ARMS sternoclavicular joint in the thorax frame, m (the model of Holzbaur et al. 2005 as
+#: extended by Saul et al. 2015).  MyoSuite's ``arm/assets/myoarm_body.xml`` (MyoHub/myo_sim, Apache-2.0)
+#: carries it as its ``clavicle`` body's position, (0.006325, -0.02547, 0.00693) in its own axes.
 P_THORAX_SC_M = np.array([0.006325, 0.00693, 0.025465])
+#: The MoBL-ARMS acromioclavicular joint in the clavicle frame, m (MyoSuite: the ``clavphant`` body,
+#: its lateral coordinate rounded to 0.1355).
 P_CLAVICLE_AC_M = np.array([-0.01433, 0.02007, 0.135535])
+#: m: a straight segment that enters the chest envelope deeper than this is set free in ``routable_chest``.
+CHEST_FREE_M = 1e-4
 
 
-def thorax_in_joint_frame(a: sd.Anatomy, stl: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (n, 3) m in J, faces (f, 3)) of a thorax mesh given in the MoBL-ARMS thorax frame."""
+def thorax_in_joint_frame(a: sd.Anatomy, stl: Path) -> tuple[tuple[np.ndarray, np.ndarray], tuple]:
+    """The thorax mesh given in the MoBL-ARMS thorax frame, and its convex hull, each as (vertices (n, 3)
+    m in J, faces (f, 3))."""
     import trimesh
 
     m = trimesh.load(stl, force="mesh")
     reg = a.registration
     V_scapula = np.asarray(m.vertices, float) - (P_THORAX_SC_M + P_CLAVICLE_AC_M)  # parallel frames
-    return (V_scapula - reg.p_scapula_mesh_joint_center) @ reg.R_J_scapula_mesh.T, np.asarray(m.faces, np.int64)
+    V = (V_scapula - reg.p_scapula_mesh_joint_center) @ reg.R_J_scapula_mesh.T
+    hull = trimesh.Trimesh(V, m.faces, process=False).convex_hull
+    return (V, np.asarray(m.faces, np.int64)), (np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64))
 
 
 def depth_inside(V: np.ndarray, F: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -91,10 +103,10 @@ def straight_dip(V: np.ndarray, F: np.ndarray, p) -> tuple[float, float]:
     return float(h[k]), float(np.linalg.norm(q[k] - p.points[0]))
 
 
-def report_thorax(a: sd.Anatomy, V: np.ndarray, F: np.ndarray) -> None:
-    """How the scapula and the thoracic origins sit on the thorax."""
+def report_thorax(a: sd.Anatomy, name: str, V: np.ndarray, F: np.ndarray) -> None:
+    """How the scapula and the thoracic origins sit on one thorax obstacle."""
     h = depth_inside(V, F, np.asarray(a.scapula.vertices, float))
-    print(f"thorax: {int((h > 0).sum())} of {len(h)} scapula vertices inside it (deepest {h.max() * 1e3:.1f} mm); "
+    print(f"{name}: {int((h > 0).sum())} of {len(h)} scapula vertices inside it (deepest {h.max() * 1e3:.1f} mm); "
           "thoracic origins from its surface: " + ", ".join(
               f"{m.id} {depth_inside(V, F, m.p_J_origin[None])[0] * -1e3:+.1f} mm" for m in a.muscles
               if m.origin_body == "thorax") + " (+ outside)")
@@ -110,7 +122,8 @@ def main(argv=None) -> int:
     a = sd.load_anatomy()
     thorax = thorax_in_joint_frame(a, args.thorax) if args.thorax else None
     if thorax is not None:
-        report_thorax(a, *thorax)
+        report_thorax(a, "thorax bone", *thorax[0])
+        report_thorax(a, "chest envelope (its convex hull)", *thorax[1])
     check = moment_arm_bands(a, biceps=False)
     rows = []
     for r in check.records:
@@ -134,24 +147,28 @@ def main(argv=None) -> int:
                      "reachable": bound >= abs(need), "routable_lo_mm": lo * 1e3, "routable_hi_mm": hi * 1e3,
                      "routable": lo <= r.band_hi_m and hi >= r.band_lo_m})
         if thorax is not None:
-            dips = [straight_dip(*thorax, p) + (rch,) for p, rch, st in zip(paths, reach, straight) if st > 0]
-            deep = max((d for d, _, _ in dips), default=float("nan"))
-            shift = sum(fk * rch * max(d, 0.0) / s for (d, s, rch), fk in
-                        zip(dips, [fk for fk, st in zip(f, straight) if st > 0])) / f.sum()
-            rows[-1].update(thorax_dip_mm=deep * 1e3, thorax_shift_mm=shift * 1e3)
+            bone = [straight_dip(*thorax[0], p)[0] if st > 0 else -np.inf for p, st in zip(paths, straight)]
+            chest = [straight_dip(*thorax[1], p) if st > 0 else (-np.inf, 1.0) for p, st in zip(paths, straight)]
+            free = np.array([h > CHEST_FREE_M for h, _ in chest])
+            shift = sum(fk * rk * h / max(sk, 1e-3) for fk, rk, (h, sk), fr in zip(f, reach, chest, free) if fr)
+            lo_c = float(f @ np.where((straight > 0) & ~free, arm, -reach) / f.sum())
+            hi_c = float(f @ np.where((straight > 0) & ~free, arm, reach) / f.sum())
+            rows[-1].update(thorax_dip_mm=max(bone) * 1e3, chest_dip_mm=max(h for h, _ in chest) * 1e3,
+                            chest_shift_mm=shift / f.sum() * 1e3,
+                            routable_chest=lo_c <= r.band_hi_m and hi_c >= r.band_lo_m)
     with open(args.out / "moment_arm_reach.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["muscle"])
         w.writeheader()
         w.writerows(rows)
-    extra = " thorax dip mm | thorax shift mm |" if thorax is not None else ""
+    extra = " bone dip mm | chest dip mm | chest shift mm |" if thorax is not None else ""
     print("| plane | muscle | angle | model mm | band edge mm | straight share | insertion reach mm | "
           "any routing, mm |" + extra)
-    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if thorax is not None else ""))
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|---|" if thorax is not None else ""))
     for x in rows:
         more = ""
         if thorax is not None:  # no straight segment: nothing for a thorax to hold fixed
-            more = (" — | — |" if math.isnan(x["thorax_dip_mm"]) else
-                    f" {x['thorax_dip_mm']:+.1f} | {x['thorax_shift_mm']:.2f} |")
+            more = (" — | — | — |" if math.isinf(x["thorax_dip_mm"]) else
+                    f" {x['thorax_dip_mm']:+.1f} | {x['chest_dip_mm']:+.1f} | {x['chest_shift_mm']:.1f} |")
         print(f"| {x['plane']} | {x['muscle']} | {x['angle_deg']}° | {x['model_mm']:+.1f} | "
               f"{x['band_edge_mm']:+.1f} | "
               f"{x['straight_share']:.2f} | {x['insertion_reach_mm']:.1f}{'' if x['reachable'] else ' (short)'} | "
@@ -164,6 +181,10 @@ def main(argv=None) -> int:
         print(f"{plane}: {k}/{n} in band now; ceiling over every routing of these attachments over these bodies "
               f"{k + within}/{n} ({100 * (k + within) / n:.0f} %; {sum(1 for x in rows if x['plane'] == plane) - within} "
               f"misses out of reach)")
+        if thorax is not None:
+            chest = sum(1 for x in rows if x["plane"] == plane and (x["routable"] or x["routable_chest"]))
+            print(f"{plane}: with a chest-wall body (the envelope; its straight segments set free) the ceiling is "
+                  f"{k + chest}/{n} ({100 * (k + chest) / n:.0f} %)")
     return 0
 
 

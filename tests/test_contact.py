@@ -447,6 +447,17 @@ def test_stability_ratios_count_their_contact_queries(plant, method):
     assert np.array_equal(r.ratios, stability_ratios(plant, 50.0, angles_deg=(0.0, 90.0), method=method).ratios)
 
 
+def test_single_direction_ratios_equal_a_table_row(plant):
+    """displacement_ratio / force_ratio solve their own seat the way a table row does: the same numbers."""
+    a = plant.articular
+    frame = (a.normal, a.superior, a.anterior)
+    row = stability_table(plant, [80.0], angles_deg=(0.0, 135.0), frame=frame, cache=False)[0]
+    assert np.array_equal(row.ratios, [displacement_ratio(plant, np.radians(g), 80.0, frame=frame)[0]
+                                       for g in (0.0, 135.0)])
+    forced = stability_table(plant, [80.0], angles_deg=(90.0,), method="force", cache=False)[0]
+    assert forced.ratios[0] == force_ratio(plant, np.pi / 2, 80.0)
+
+
 def test_stability_ratios_to_dict():
     r = StabilityRatios(names=("superior", "anterior"), angles_rad=np.radians([0.0, 90.0]),
                         ratios=np.array([0.6, 0.3]), peak_translation_m=np.array([np.nan, np.nan]),
@@ -477,7 +488,11 @@ def test_damaged_stability_rows_are_rebuilt(plant, tmp_path, monkeypatch, warnin
         calls.append(job)
         return 0.25 + job[0], 1e-3, 7
 
+    def fake_seat(cp, C, n):  # and a row's seat, which the stand-in does not use
+        return stability._Seat(p_J_m=np.zeros(3), jacobian=None, force_J_N=np.zeros(3), queries=0, seated=False)
+
     monkeypatch.setattr(stability, "_ratio_job", fake_job)
+    monkeypatch.setattr(stability, "_seat", fake_seat)
     angles = (0.0, 90.0)
     first = stability.stability_table(plant, [70.0], angles_deg=angles)[0]
     (path,) = (tmp_path / "stability").glob("row_*.json")

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from ..anatomy.model import load_anatomy
-from .equilibrium import solve_equilibrium
+from .equilibrium import SEATED, solve_equilibrium
 from .plant import build_plant
 from .stability import stability_ratios, stability_table
 
@@ -21,10 +21,11 @@ def bench_contact() -> dict:
       compression with 80 N superior shear (a mid-elevation joint reaction).
     * ``equilibrium_warm_ms``: median of 10 equilibria with the load changed
       by 2 % each time, warm-started from the previous solution.
-    * ``stability_sweep_s``: eight-direction stability ratios, 2 processes.
+    * ``stability_sweep_s``, ``stability_sweep_queries``: eight-direction stability ratios at 50 N,
+      2 processes, and the contact evaluations they made (the row's seat included).
     * ``contact_query_ms_50N`` / ``_600N``: median of 40 Drake contact evaluations (the hydroelastic
-      contact surface and its force, one process) at the seat under 50 N and 600 N compression, moved
-      1 nm apart so none is read back from the context's cache.
+      contact surface and its force, one process) at the seat under 50 N and 600 N compression (NaN
+      if that seat is not found).
     * ``stability_table_s``, ``stability_table_queries``: the study's stability table (the four
       compressions of :data:`~shoulder_drake.studies.STABILITY_COMPRESSIONS_N` by eight directions,
       not cached, 2 processes) and the contact evaluations its sweeps made: with the per-query times
@@ -69,11 +70,12 @@ def bench_contact() -> dict:
 
 def _query_ms(cp, compression_N: float, n: int = 40) -> float:
     """Median ms of one contact evaluation at the seat under ``compression_N`` (along -n, no shear)."""
-    normal = cp.articular.normal
-    seat = solve_equilibrium(cp, np.eye(3), -compression_N * normal, details=False).translation_J_m
+    seat = solve_equilibrium(cp, np.eye(3), -compression_N * cp.articular.normal, details=False)
+    if seat.status != SEATED:
+        return float("nan")
     times = []
-    for k in range(n):
-        cp.set_pose(np.eye(3), seat + 1e-9 * k * normal)
+    for _ in range(n):
+        cp.set_pose(np.eye(3), seat.translation_J_m)  # a new pose each time: the contact is recomputed
         t0 = time.perf_counter()
         cp.contact()
         times.append(time.perf_counter() - t0)

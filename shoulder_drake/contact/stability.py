@@ -18,10 +18,11 @@ Force-controlled (``method="force"``): bisection on the shear S with full
 equilibrium within ``max_translation_m`` is the ratio.  Both agree to a
 few hundredths (tested).
 
-Tables of ratios at several compressions (:func:`stability_table`) run
-their direction sweeps in one process pool (:func:`shoulder_drake._pool.map_jobs`,
-the plant reaching the workers by pickling its recipe under ``spawn``) and
-keep each row in the cache (``stability/``, a checksummed JSON entry keyed
+Tables of ratios at several compressions (:func:`stability_table`) solve
+each row's seat (the head under the compression alone, where its sweeps
+start) and run all the direction sweeps in one process pool
+(:func:`shoulder_drake._pool.map_jobs`, the plant reaching the workers by
+pickling its recipe under ``spawn``) and keep each row in the cache (``stability/``, a checksummed JSON entry keyed
 by the plant and the sweep; a damaged or implausible row is rebuilt).
 """
 
@@ -52,10 +53,14 @@ DEFAULT_COMPRESSION_N = 50.0
 METHODS = ("displacement", "force")
 #: The default protocol of the ratio functions.
 DEFAULT_METHOD = "displacement"
-#: m: the displacement sweep's step and its farthest translation; the force bisection's translation
-#: bound and its number of halvings (the defaults of :func:`displacement_ratio` / :func:`force_ratio`).
-STEP_M, MAX_TRANSLATION_M = 5e-4, 1.2e-2
-FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS = 6e-3, 12
+#: m, the displacement sweep's step (the default of :func:`displacement_ratio` and of the tables).
+STEP_M = 5e-4
+#: m, the displacement sweep's farthest translation.
+MAX_TRANSLATION_M = 1.2e-2
+#: m, the force bisection's translation bound (the default of :func:`force_ratio` and of the tables).
+FORCE_MAX_TRANSLATION_M = 6e-3
+#: The force bisection's number of halvings.
+FORCE_ITERATIONS = 12
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -68,10 +73,11 @@ class StabilityRatios:
     peak_translation_m : (k,) m, tangential translation at the peak (displacement method; NaN for force)
     compression_N : N; method : ``displacement`` or ``force``
     wall_time_s : s (0 for rows read from the cache)
-    contact_queries : (k,) int, the Drake contact evaluations each direction's sweep made (what the
-        ratios cost: about 25 per direction; 0 for rows read from the cache)
+    contact_queries : (k,) int or None, the Drake contact evaluations each direction's sweep made (what
+        the ratios cost: about 25 per direction; 0 for rows read from the cache; None: not counted, the
+        default for ratios built by hand)
     seat_queries : int, those of the row's seat under the compression alone, where every direction's
-        sweep starts (0 for rows read from the cache)
+        sweep starts (0 for rows read from the cache or not counted)
     """
 
     names: tuple[str, ...]
@@ -81,8 +87,8 @@ class StabilityRatios:
     compression_N: float
     method: str
     wall_time_s: float
-    contact_queries: np.ndarray
-    seat_queries: int
+    contact_queries: np.ndarray | None = None
+    seat_queries: int = 0
 
     __repr__ = summary_repr
 
@@ -136,7 +142,7 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     while the socket turns.
     """
     C = positive("compression_N", compression_N)
-    seat = _seat(cp, C, _frame(cp, frame)[0])
+    seat = _seat(cp, C, _seat_normal(cp, "displacement", frame))
     best, best_delta, _ = _displacement_sweep(cp, angle, C, step_m, max_translation_m, frame, seat)
     return best, best_delta
 
@@ -164,6 +170,12 @@ def _seat(cp: ContactPlant, C: float, n: np.ndarray) -> _Seat:
     e = solve_equilibrium(cp, np.eye(3), -C * np.asarray(n, float), details=False)
     return _Seat(p_J_m=np.array(e.translation_J_m), jacobian=None if e.jacobian is None else np.array(e.jacobian),
                  force_J_N=np.array(e.contact_force_J_N), queries=int(e.evaluations), seated=e.status == SEATED)
+
+
+def _seat_normal(cp: ContactPlant, method: str, frame=None) -> np.ndarray:
+    """The compression axis of a row's seat: the frame's (displacement) or the articular model's own
+    normal (force: that protocol loads along it and takes no frame)."""
+    return _frame(cp, frame)[0] if method == "displacement" else cp.articular.normal
 
 
 def _displacement_sweep(cp: ContactPlant, angle: float, C: float, step_m: float, max_translation_m: float,
@@ -247,7 +259,7 @@ def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_C
                 max_translation_m: float = FORCE_MAX_TRANSLATION_M, iterations: int = FORCE_ITERATIONS) -> float:
     """Largest shear / compression with a static equilibrium (bisection on the shear; ``angle`` in rad)."""
     C = positive("compression_N", compression_N)
-    return _force_sweep(cp, angle, C, max_translation_m, iterations, _seat(cp, C, cp.articular.normal))[0]
+    return _force_sweep(cp, angle, C, max_translation_m, iterations, _seat(cp, C, _seat_normal(cp, "force")))[0]
 
 
 def _force_sweep(cp: ContactPlant, angle: float, C: float, max_translation_m: float, iterations: int,
@@ -270,17 +282,6 @@ def _force_sweep(cp: ContactPlant, angle: float, C: float, max_translation_m: fl
         else:
             hi = mid
     return lo, queries
-
-
-def _seat_normal(cp: ContactPlant, method: str, frame) -> np.ndarray:
-    """The compression axis of a row's seat: the frame's (displacement) or the articular normal (force)."""
-    return _frame(cp, frame)[0] if method == "displacement" else cp.articular.normal
-
-
-def _seat_job(cp: ContactPlant, job: tuple) -> _Seat:
-    """The seat of one row, ``job`` = (compression N, its axis (3,)), in a pool worker or here."""
-    C, n = job
-    return _seat(cp, C, n)
 
 
 def _ratio_job(cp: ContactPlant, job: tuple) -> tuple[float, float, int]:
@@ -309,7 +310,9 @@ def stability_ratios(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSIO
     ``compression_N`` in N; ``angles_deg`` in degrees (the CLI's and the
     tables' unit); ``frame`` = (n, s, a): compression axis and shear
     directions (default the articular model's own; see
-    :func:`displacement_ratio`).  Never cached.
+    :func:`displacement_ratio`; the force protocol always loads along the
+    articular model's own normal and shear directions, and ignores it).
+    Never cached.
     """
     return stability_table(cp, (positive("compression_N", compression_N),), angles_deg, method, processes, frame,
                            cache=False)[0]
@@ -379,9 +382,9 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
     todo = [c for c in Cs if c not in rows]
     if todo:
         t0 = time.perf_counter()
-        # Each row's seat first, once for all its directions (they all start from it).
-        n_seat = _seat_normal(cp, method, fr)
-        seats = map_jobs(_seat_job, [(c, n_seat) for c in todo], state=cp, processes=processes)
+        # Each row's seat first, here, once for all its directions (they all start from it): ~12 queries a
+        # row, less than a second pool's start costs where workers are spawned rather than forked.
+        seats = [_seat(cp, c, _seat_normal(cp, method, fr)) for c in todo]
         jobs = [(float(a), c, method, fr, seat) for c, seat in zip(todo, seats) for a in angles]
         bar = Bar(len(jobs), desc="stability table", show=len(todo) > 1, logger=log)
         try:

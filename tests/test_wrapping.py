@@ -359,7 +359,11 @@ def test_fields_are_cached_on_disk(ball, tmp_path, monkeypatch, logs):
     logs.clear()
     f2 = build_field(ball)
     assert not any("preparing" in m for m in logs.messages)
-    assert np.array_equal(f1.values, f2.values) and np.array_equal(f1.coeffs, f2.coeffs) and f1.key == f2.key
+    assert np.array_equal(f1.coeffs, f2.coeffs) and np.array_equal(f1.origin, f2.origin) and f1.key == f2.key
+    # The entry keeps what evaluation needs, not the samples: the field read back evaluates the same.
+    assert sorted(_cache.load_arrays(f"fields/ball_{f1.key}.npz")) == ["coeffs", "origin"] and f2.values is None
+    q = np.random.default_rng(5).normal(scale=0.012, size=(50, 3))
+    assert all(np.array_equal(a, b) for a, b in zip(f1.evaluate(q), f2.evaluate(q))) and f2.shape == f1.shape
     assert field_key(ball, (), 1.5e-3) != f1.key  # the spacing is part of the key
 
 
@@ -392,7 +396,7 @@ def test_damaged_field_entry_is_rebuilt(ball, tmp_path, monkeypatch, logs, kind)
     monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
     f1 = build_field(ball)
     rel = f"fields/ball_{f1.key}.npz"
-    _damage(tmp_path, rel, kind, {"values": f1.values, "coeffs": f1.coeffs, "origin": f1.origin})
+    _damage(tmp_path, rel, kind, {"coeffs": f1.coeffs, "origin": f1.origin})
     logs.clear()
     f2 = build_field(ball)
     assert any("damaged" in m for m in logs.messages), logs.messages
@@ -471,7 +475,7 @@ def test_read_only_cache_is_read_and_not_written(ball, base_wrapper, tmp_path, m
     w._solve_rest = lambda missing: pytest.fail(f"rest routes solved again: {missing}") if missing else None
     X2 = w.rest_nodes(idx)
     assert not any("preparing" in m or "damaged" in m for m in logs.messages), logs.messages
-    assert np.array_equal(f1.values, f2.values) and np.array_equal(X1, X2)
+    assert np.array_equal(f1.coeffs, f2.coeffs) and np.array_equal(X1, X2)
     f3 = build_field(ball, spacing=1.5e-3)  # a new entry goes to the fallback folder
     fallback = _cache._FALLBACK
     try:

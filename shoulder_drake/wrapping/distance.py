@@ -18,8 +18,11 @@ prototype found trilinear interpolation gave 2-5x larger moment-arm errors.
 
 Fields are built once and kept in the package cache (:mod:`shoulder_drake._cache`)
 as ``fields/<body>_<key>.npz``, the key a content hash of everything the
-field depends on (:func:`field_key`).  A damaged entry (truncated, garbage,
-wrong shape, non-finite values) is logged as a warning and rebuilt.  Build
+field depends on (:func:`field_key`).  An entry holds what evaluation needs,
+the spline coefficients and the grid origin, not the samples (a third of
+the bytes a new process reads before its first pose).  A damaged entry
+(truncated, garbage, wrong shape, non-finite values) is logged as a warning
+and rebuilt.  Build
 progress goes to the package logger (INFO).
 """
 
@@ -41,8 +44,8 @@ from ..errors import ModelError
 
 log = get_logger(__name__)
 
-#: Bumped whenever the field construction changes, so old caches are ignored.
-FIELD_VERSION = 4
+#: Bumped whenever the field construction or its cache entry changes, so old caches are ignored.
+FIELD_VERSION = 5  # 5: entries keep the coefficients and origin only (the samples were never read back)
 DEFAULT_SPACING_M = 1.0e-3
 _MARGIN_M = 0.012
 _COARSE_M = 0.004
@@ -74,8 +77,10 @@ class DistanceField:
     origin : (3,) float, m
         Position of grid node (0, 0, 0) in the body frame.
     spacing : float, m
-    values : (nx, ny, nz) float32, m
-        Sampled signed distance (negative inside).
+    values : (nx, ny, nz) float32, m, or None
+        Sampled signed distance (negative inside), for a field just built;
+        None for one read from the cache, which keeps only what evaluation
+        needs.
     coeffs : (nx, ny, nz) float64
         Prefiltered spline coefficients.
     key : str
@@ -85,7 +90,7 @@ class DistanceField:
     name: str
     origin: np.ndarray
     spacing: float
-    values: np.ndarray
+    values: np.ndarray | None
     coeffs: np.ndarray
     key: str
 
@@ -93,7 +98,7 @@ class DistanceField:
 
     @property
     def shape(self) -> tuple[int, int, int]:
-        return self.values.shape  # type: ignore[return-value]
+        return self.coeffs.shape  # type: ignore[return-value]
 
     @property
     def upper(self) -> np.ndarray:
@@ -195,7 +200,7 @@ def _entry_check(origin: np.ndarray, shape: tuple[int, ...]):
     """The ``check`` of a cached field: the grid it must have and finite numbers throughout."""
 
     def check(z: dict[str, np.ndarray]) -> None:
-        for name, want in (("values", shape), ("coeffs", shape), ("origin", (3,))):
+        for name, want in (("coeffs", shape), ("origin", (3,))):
             if name not in z:
                 raise ValueError(f"missing array {name!r}")
             if z[name].shape != want:
@@ -308,7 +313,7 @@ def build_fields(bodies: Sequence[tuple[BoneMesh, tuple[HalfSpaceRegion, ...], t
     """:func:`build_field` of several bodies, ``(bone, regions, solids)`` each; the cached ones read at once.
 
     The cache entries are read in parallel threads (the file reads, checksums and checks release the GIL:
-    two cached fields, 65 MB, load in about half the time); the missing ones are then built one by one.
+    two cached fields, 43 MB, load in about half the time); the missing ones are then built one by one.
     """
     bodies = list(bodies)
     loaded: list[DistanceField | None] = [None] * len(bodies)
@@ -332,7 +337,7 @@ def _load_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: f
     z = _cache.load_arrays(f"fields/{bone.name}_{key}.npz", check=_entry_check(lo, tuple(int(n) for n in shape)))
     if z is None:
         return None
-    return DistanceField(name=bone.name, origin=z["origin"], spacing=spacing, values=z["values"],
+    return DistanceField(name=bone.name, origin=z["origin"], spacing=spacing, values=None,
                          coeffs=z["coeffs"], key=key)
 
 
@@ -360,7 +365,7 @@ def _make_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: f
     coeffs = ndimage.spline_filter(values.astype(np.float64), order=3, mode="nearest")
     log.info("  %s: fine band %d points, done in %.1f s", bone.name, len(f_pts), time.perf_counter() - t0)
     if use_cache:
-        _cache.save_arrays(rel, {"values": values, "coeffs": coeffs, "origin": lo})
+        _cache.save_arrays(rel, {"coeffs": coeffs, "origin": lo})
     return DistanceField(name=bone.name, origin=lo, spacing=spacing, values=values, coeffs=coeffs, key=key)
 
 

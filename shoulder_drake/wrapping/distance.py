@@ -22,8 +22,7 @@ field depends on (:func:`field_key`).  An entry holds what evaluation needs,
 the spline coefficients and the grid origin, not the samples (a third of
 the bytes a new process reads before its first pose).  A damaged entry
 (truncated, garbage, wrong shape, non-finite values) is logged as a warning
-and rebuilt.  Build
-progress goes to the package logger (INFO).
+and rebuilt.  Build progress goes to the package logger (INFO).
 """
 
 from __future__ import annotations

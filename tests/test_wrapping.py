@@ -367,6 +367,21 @@ def test_fields_are_cached_on_disk(ball, tmp_path, monkeypatch, logs):
     assert field_key(ball, (), 1.5e-3) != f1.key  # the spacing is part of the key
 
 
+@pytest.mark.parametrize("planes", [1, 5, 16, 1000])
+def test_upsampling_in_blocks_is_the_whole_grid_interpolation(monkeypatch, planes):
+    """_upsample gives map_coordinates' numbers for the whole grid, bit for bit, whatever the block size."""
+    from scipy import ndimage
+
+    from shoulder_drake.wrapping import distance
+
+    monkeypatch.setattr(distance, "_UPSAMPLE_PLANES", planes)
+    coarse = np.random.default_rng(11).normal(size=(7, 5, 6))
+    axes = [np.arange(n) * 0.25 for n in (37, 19, 23)]  # the fine grid runs past the coarse one's last nodes
+    idx = np.stack(np.meshgrid(*axes, indexing="ij")).reshape(3, -1)
+    whole = ndimage.map_coordinates(coarse, idx, order=1, mode="nearest")
+    assert np.array_equal(distance._upsample(coarse, axes), whole)
+
+
 DAMAGE = ("truncated", "garbage", "wrong_shape", "nan")
 
 

@@ -272,6 +272,27 @@ def _union(phi: np.ndarray, solid, q: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Grid planes (along x) interpolated at a time by :func:`_upsample`.
+_UPSAMPLE_PLANES = 16
+
+
+def _upsample(coarse: np.ndarray, axes: list[np.ndarray]) -> np.ndarray:
+    """Trilinear values of ``coarse`` (a, b, c) at every node of the grid ``axes`` (3 arrays of coarse
+    index coordinates), flat in C order: ``map_coordinates(order=1, mode="nearest")`` of the whole
+    grid, a block of x planes at a time.  The same numbers (each node is interpolated alone); the whole
+    grid's (3, n) coordinate array, 80 MB for the scapula, cost three times the interpolation itself."""
+    yz = np.stack(np.meshgrid(axes[1], axes[2], indexing="ij")).reshape(2, -1)
+    n = yz.shape[1]
+    out = np.empty(len(axes[0]) * n)
+    for i0 in range(0, len(axes[0]), _UPSAMPLE_PLANES):
+        xs = axes[0][i0:i0 + _UPSAMPLE_PLANES]
+        block = np.empty((3, len(xs) * n))
+        block[0] = np.repeat(xs, n)
+        block[1:] = np.tile(yz, len(xs))
+        out[i0 * n:(i0 + len(xs)) * n] = ndimage.map_coordinates(coarse, block, order=1, mode="nearest")
+    return out
+
+
 def build_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...] = (),
                 spacing: float = DEFAULT_SPACING_M, use_cache: bool = True, solids: tuple = ()) -> DistanceField:
     """Build (or load from the cache) the distance field of one wrapping body.
@@ -355,8 +376,7 @@ def _make_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: f
     c_pts = np.stack(np.meshgrid(*c_axes, indexing="ij"), -1).reshape(-1, 3)
     coarse = _sample(bone, regions, c_pts, check=True, solids=solids).reshape(c_shape)
     log.info("  %s: coarse pass %d points, %.1f s", bone.name, c_pts.shape[0], time.perf_counter() - t0)
-    idx = np.stack(np.meshgrid(*[np.arange(shape[k]) * spacing / _COARSE_M for k in range(3)], indexing="ij"))
-    values = ndimage.map_coordinates(coarse, idx.reshape(3, -1), order=1, mode="nearest")
+    values = _upsample(coarse, [np.arange(shape[k]) * spacing / _COARSE_M for k in range(3)])
     band = np.abs(values) < _BAND_M
     f_pts = lo + spacing * np.stack(np.unravel_index(np.flatnonzero(band), shape), -1)
     values[band] = _sample(bone, regions, f_pts, solids=solids)

@@ -22,8 +22,9 @@ Tables of ratios at several compressions (:func:`stability_table`) solve
 each row's seat (the head under the compression alone, where its sweeps
 start) and run all the direction sweeps in one process pool
 (:func:`shoulder_drake._pool.map_jobs`, the plant reaching the workers by
-pickling its recipe under ``spawn``) and keep each row in the cache (``stability/``, a checksummed JSON entry keyed
-by the plant and the sweep; a damaged or implausible row is rebuilt).
+pickling its recipe under ``spawn``) and keep each row in the cache
+(``stability/``, a checksummed JSON entry keyed by the plant and the sweep;
+a damaged or implausible row is rebuilt).
 """
 
 from __future__ import annotations

@@ -416,8 +416,8 @@ def test_damaged_field_entry_is_rebuilt(ball, tmp_path, monkeypatch, logs, kind)
     f2 = build_field(ball)
     assert any("damaged" in m for m in logs.messages), logs.messages
     assert any("preparing" in m for m in logs.messages)
-    assert np.array_equal(f1.values, f2.values) and np.array_equal(f1.coeffs, f2.coeffs)
-    assert np.array_equal(f1.origin, f2.origin)
+    assert f1.values is None and f2.values is None  # cached fields keep no samples, built or read back
+    assert np.array_equal(f1.coeffs, f2.coeffs) and np.array_equal(f1.origin, f2.origin)
     assert _cache.load_arrays(rel) is not None  # the entry was rewritten, valid
     logs.clear()
     build_field(ball)

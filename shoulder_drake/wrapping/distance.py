@@ -77,9 +77,9 @@ class DistanceField:
         Position of grid node (0, 0, 0) in the body frame.
     spacing : float, m
     values : (nx, ny, nz) float32, m, or None
-        Sampled signed distance (negative inside), for a field just built;
-        None for one read from the cache, which keeps only what evaluation
-        needs.
+        Sampled signed distance (negative inside), for a field built with
+        ``use_cache=False``; None for a cached one (built into the cache or
+        read from it), which keeps only what evaluation needs.
     coeffs : (nx, ny, nz) float64
         Prefiltered spline coefficients.
     key : str
@@ -385,7 +385,9 @@ def _make_field(bone: BoneMesh, regions: tuple[HalfSpaceRegion, ...], spacing: f
     log.info("  %s: fine band %d points, done in %.1f s", bone.name, len(f_pts), time.perf_counter() - t0)
     if use_cache:
         _cache.save_arrays(rel, {"coeffs": coeffs, "origin": lo})
-    return DistanceField(name=bone.name, origin=lo, spacing=spacing, values=values, coeffs=coeffs, key=key)
+    # A field that goes to the cache keeps no samples, like the same field read back from it.
+    return DistanceField(name=bone.name, origin=lo, spacing=spacing, values=None if use_cache else values,
+                         coeffs=coeffs, key=key)
 
 
 __all__ = ["DistanceField", "build_field", "build_fields", "field_key", "DEFAULT_SPACING_M", "FIELD_VERSION"]

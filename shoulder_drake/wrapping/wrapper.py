@@ -64,7 +64,7 @@ class Wrapper:
 
     Build once and reuse; :func:`wrap` and :func:`wrap_many` keep one per
     anatomy and options (:func:`get_wrapper`).  A Wrapper pickles (its
-    fields travel with it, ~43 MB, ~65 MB with the samples of fields just built), so it can be the shared state of a
+    fields travel with it, ~43 MB), so it can be the shared state of a
     process pool under any start method.
 
     Parameters

@@ -42,7 +42,12 @@ cannot move; one that dips in by h at a distance s from the insertion must
 turn by at least about h / s to pass round it, a shift of the muscle's
 value of the order of its insertion reach times h / s (``chest_shift_mm``,
 an estimate, not a bound).  ``routable_chest`` and the last summary line
-redo the ceiling with every segment that enters the envelope set free.
+redo the ceiling with every segment that enters the envelope set free (a
+loose bound), and ``on_chest_mm`` is what a chest wall at the envelope
+would give: the muscle's value with each straight segment's thoracic
+origin moved onto the envelope where it lies inside it (to its nearest
+point: the table's pectoralis origins) and its line drawn straight from the insertion,
+which then dips at most ~2 mm into the envelope next to the origin.
 
 Writes ``moment_arm_reach.csv`` into ``--out`` (default
 ``analysis/figures/moment_arm_bands``) and prints the table.
@@ -73,9 +78,9 @@ P_CLAVICLE_AC_M = np.array([-0.01433, 0.02007, 0.135535])
 CHEST_FREE_M = 1e-4
 
 
-def thorax_in_joint_frame(a: sd.Anatomy, stl: Path) -> tuple[tuple[np.ndarray, np.ndarray], tuple]:
-    """The thorax mesh given in the MoBL-ARMS thorax frame, and its convex hull, each as (vertices (n, 3)
-    m in J, faces (f, 3))."""
+def thorax_in_joint_frame(a: sd.Anatomy, stl: Path) -> tuple[tuple[np.ndarray, np.ndarray], tuple, object]:
+    """The thorax mesh given in the MoBL-ARMS thorax frame and its convex hull, each as (vertices (n, 3)
+    m in J, faces (f, 3)), and the hull as a :class:`trimesh.Trimesh`."""
     import trimesh
 
     m = trimesh.load(stl, force="mesh")
@@ -83,7 +88,7 @@ def thorax_in_joint_frame(a: sd.Anatomy, stl: Path) -> tuple[tuple[np.ndarray, n
     V_scapula = np.asarray(m.vertices, float) - (P_THORAX_SC_M + P_CLAVICLE_AC_M)  # parallel frames
     V = (V_scapula - reg.p_scapula_mesh_joint_center) @ reg.R_J_scapula_mesh.T
     hull = trimesh.Trimesh(V, m.faces, process=False).convex_hull
-    return (V, np.asarray(m.faces, np.int64)), (np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64))
+    return (V, np.asarray(m.faces, np.int64)), (np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64)), hull
 
 
 def depth_inside(V: np.ndarray, F: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -110,6 +115,13 @@ def report_thorax(a: sd.Anatomy, name: str, V: np.ndarray, F: np.ndarray) -> Non
           "thoracic origins from its surface: " + ", ".join(
               f"{m.id} {depth_inside(V, F, m.p_J_origin[None])[0] * -1e3:+.1f} mm" for m in a.muscles
               if m.origin_body == "thorax") + " (+ outside)")
+
+
+def r_band(check, x: dict) -> tuple[float, float]:
+    """(lo, hi) m: the band of a table row ``x`` (plane, muscle, angle), from the band check."""
+    r = next(r for r in check.records if r.plane == x["plane"] and r.muscle == x["muscle"]
+             and round(math.degrees(r.angle_rad)) == x["angle_deg"])
+    return r.band_lo_m, r.band_hi_m
 
 
 def main(argv=None) -> int:
@@ -153,22 +165,28 @@ def main(argv=None) -> int:
             shift = sum(fk * rk * h / max(sk, 1e-3) for fk, rk, (h, sk), fr in zip(f, reach, chest, free) if fr)
             lo_c = float(f @ np.where((straight > 0) & ~free, arm, -reach) / f.sum())
             hi_c = float(f @ np.where((straight > 0) & ~free, arm, reach) / f.sum())
+            on_chest = arm.copy()
+            for k, (p, st) in enumerate(zip(paths, straight)):
+                if st > 0 and a.muscle(p.id).origin_body == "thorax" and depth_inside(*thorax[1], p.points[-1:])[0] > 0:
+                    o = thorax[2].nearest.on_surface(p.points[-1][None])[0][0]  # an origin inside, moved onto it
+                    on_chest[k] = np.cross(p.points[0], (o - p.points[0]) / np.linalg.norm(o - p.points[0])) @ e
             rows[-1].update(thorax_dip_mm=max(bone) * 1e3, chest_dip_mm=max(h for h, _ in chest) * 1e3,
-                            chest_shift_mm=shift / f.sum() * 1e3,
+                            chest_shift_mm=shift / f.sum() * 1e3, on_chest_mm=float(f @ on_chest / f.sum()) * 1e3,
                             routable_chest=lo_c <= r.band_hi_m and hi_c >= r.band_lo_m)
     with open(args.out / "moment_arm_reach.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["muscle"])
         w.writeheader()
         w.writerows(rows)
-    extra = " bone dip mm | chest dip mm | chest shift mm |" if thorax is not None else ""
+    extra = " bone dip mm | chest dip mm | chest shift mm | on chest mm |" if thorax is not None else ""
     print("| plane | muscle | angle | model mm | band edge mm | straight share | insertion reach mm | "
           "any routing, mm |" + extra)
-    print("|---|---|---|---|---|---|---|---|" + ("---|---|---|" if thorax is not None else ""))
+    print("|---|---|---|---|---|---|---|---|" + ("---|---|---|---|" if thorax is not None else ""))
     for x in rows:
         more = ""
         if thorax is not None:  # no straight segment: nothing for a thorax to hold fixed
-            more = (" — | — | — |" if math.isinf(x["thorax_dip_mm"]) else
-                    f" {x['thorax_dip_mm']:+.1f} | {x['chest_dip_mm']:+.1f} | {x['chest_shift_mm']:.1f} |")
+            more = (" — | — | — | — |" if math.isinf(x["thorax_dip_mm"]) else
+                    f" {x['thorax_dip_mm']:+.1f} | {x['chest_dip_mm']:+.1f} | {x['chest_shift_mm']:.1f} | "
+                    f"{x['on_chest_mm']:+.1f} |")
         print(f"| {x['plane']} | {x['muscle']} | {x['angle_deg']}° | {x['model_mm']:+.1f} | "
               f"{x['band_edge_mm']:+.1f} | "
               f"{x['straight_share']:.2f} | {x['insertion_reach_mm']:.1f}{'' if x['reachable'] else ' (short)'} | "
@@ -183,8 +201,11 @@ def main(argv=None) -> int:
               f"misses out of reach)")
         if thorax is not None:
             chest = sum(1 for x in rows if x["plane"] == plane and (x["routable"] or x["routable_chest"]))
+            on = sum(1 for x in rows if x["plane"] == plane and "on_chest_mm" in x
+                     and r_band(check, x)[0] <= x["on_chest_mm"] * 1e-3 <= r_band(check, x)[1])
             print(f"{plane}: with a chest-wall body (the envelope; its straight segments set free) the ceiling is "
-                  f"{k + chest}/{n} ({100 * (k + chest) / n:.0f} %)")
+                  f"{k + chest}/{n} ({100 * (k + chest) / n:.0f} %), a loose bound; with the thoracic origins on the "
+                  f"envelope, {on} more pairs in band")
     return 0
 
 

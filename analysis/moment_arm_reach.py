@@ -117,13 +117,6 @@ def report_thorax(a: sd.Anatomy, name: str, V: np.ndarray, F: np.ndarray) -> Non
               if m.origin_body == "thorax") + " (+ outside)")
 
 
-def r_band(check, x: dict) -> tuple[float, float]:
-    """(lo, hi) m: the band of a table row ``x`` (plane, muscle, angle), from the band check."""
-    r = next(r for r in check.records if r.plane == x["plane"] and r.muscle == x["muscle"]
-             and round(math.degrees(r.angle_rad)) == x["angle_deg"])
-    return r.band_lo_m, r.band_hi_m
-
-
 def main(argv=None) -> int:
     ap = parser(__doc__)
     ap.set_defaults(out=Path("analysis/figures/moment_arm_bands"))
@@ -170,8 +163,10 @@ def main(argv=None) -> int:
                 if st > 0 and a.muscle(p.id).origin_body == "thorax" and depth_inside(*thorax[1], p.points[-1:])[0] > 0:
                     o = thorax[2].nearest.on_surface(p.points[-1][None])[0][0]  # an origin inside, moved onto it
                     on_chest[k] = np.cross(p.points[0], (o - p.points[0]) / np.linalg.norm(o - p.points[0])) @ e
+            on_chest_m = float(f @ on_chest / f.sum())
             rows[-1].update(thorax_dip_mm=max(bone) * 1e3, chest_dip_mm=max(h for h, _ in chest) * 1e3,
-                            chest_shift_mm=shift / f.sum() * 1e3, on_chest_mm=float(f @ on_chest / f.sum()) * 1e3,
+                            chest_shift_mm=shift / f.sum() * 1e3, on_chest_mm=on_chest_m * 1e3,
+                            on_chest_in_band=r.band_lo_m <= on_chest_m <= r.band_hi_m,
                             routable_chest=lo_c <= r.band_hi_m and hi_c >= r.band_lo_m)
     with open(args.out / "moment_arm_reach.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["muscle"])
@@ -201,8 +196,7 @@ def main(argv=None) -> int:
               f"misses out of reach)")
         if thorax is not None:
             chest = sum(1 for x in rows if x["plane"] == plane and (x["routable"] or x["routable_chest"]))
-            on = sum(1 for x in rows if x["plane"] == plane and "on_chest_mm" in x
-                     and r_band(check, x)[0] <= x["on_chest_mm"] * 1e-3 <= r_band(check, x)[1])
+            on = sum(1 for x in rows if x["plane"] == plane and x["on_chest_in_band"])
             print(f"{plane}: with a chest-wall body (the envelope; its straight segments set free) the ceiling is "
                   f"{k + chest}/{n} ({100 * (k + chest) / n:.0f} %), a loose bound; with the thoracic origins on the "
                   f"envelope, {on} more pairs in band")

@@ -7,9 +7,9 @@ import time
 import numpy as np
 
 from ..anatomy.model import load_anatomy
-from .equilibrium import SEATED, solve_equilibrium
+from .equilibrium import solve_equilibrium
 from .plant import build_plant
-from .stability import stability_ratios, stability_table
+from .stability import _seat, stability_ratios, stability_table
 
 
 def bench_contact() -> dict:
@@ -70,12 +70,12 @@ def bench_contact() -> dict:
 
 def _query_ms(cp, compression_N: float, n: int = 40) -> float:
     """Median ms of one contact evaluation at the seat under ``compression_N`` (along -n, no shear)."""
-    seat = solve_equilibrium(cp, np.eye(3), -compression_N * cp.articular.normal, details=False)
-    if seat.status != SEATED:
+    seat = _seat(cp, compression_N, cp.articular.normal)  # as a stability row finds it
+    if not seat.seated:
         return float("nan")
     times = []
     for _ in range(n):
-        cp.set_pose(np.eye(3), seat.translation_J_m)  # a new pose each time: the contact is recomputed
+        cp.set_pose(np.eye(3), seat.p_J_m)  # a new pose each time: the contact is recomputed
         t0 = time.perf_counter()
         cp.contact()
         times.append(time.perf_counter() - t0)

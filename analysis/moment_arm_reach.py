@@ -123,6 +123,8 @@ def main(argv=None) -> int:
     ap.add_argument("--thorax", type=Path, default=None, metavar="STL",
                     help="a thorax mesh in the MoBL-ARMS thorax frame: would it raise the ceiling?")
     args = ap.parse_args(argv)
+    if args.thorax is not None and not args.thorax.is_file():
+        ap.error(f"--thorax must name a mesh file, given {str(args.thorax)!r} (no such file)")
     args.out.mkdir(parents=True, exist_ok=True)
     a = sd.load_anatomy()
     thorax = thorax_in_joint_frame(a, args.thorax) if args.thorax else None

@@ -166,9 +166,10 @@ def _validate(anatomy: Anatomy, elevations_rad, method, *, load, hand_load_N, di
 
 
 #: The limit of a direction whose stability ratio the contact model could not measure at a compression
-#: (no converged seat with positive shear: at 3600 N the head sinks through most of the cartilage and the
-#: contact force cannot reach the compression once it slides 0.5 mm superiorly).  Such a direction resists
-#: (next to) no shear there: a conservative reading, logged, never a crash on a zero limit.
+#: (no converged seat with positive shear: at 7200 N the head sinks through most of the cartilage and the
+#: contact force cannot reach the compression once it slides 0.5 mm; until session 16's sweeps started from
+#: the row's seat, 3600 and 4800 N had such directions too).  Such a direction resists (next to) no shear
+#: there: a conservative reading, logged, never a crash on a zero limit.
 UNMEASURED_LIMIT = 1e-3
 
 

@@ -1,5 +1,6 @@
 """One process pool for every parallel sweep (wrapping blocks, stability-table rows), and one
-worker beside the caller (:func:`beside`: the study wraps while it builds the contact model).
+worker beside the caller (:func:`beside`: the study wraps while it builds the contact model), and a pool
+fed in stages (:func:`pool`: a stability table's seats, then the sweeps that start from them).
 
 ``map_jobs(fn, jobs, state=..., processes=n)`` returns ``[fn(state, job) for
 job in jobs]`` in order.  With ``n > 1`` it runs a
@@ -117,6 +118,48 @@ def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None,
     return out
 
 
+class _Done:
+    """A result computed at once (:func:`pool` on one process), read like a Future."""
+
+    def __init__(self, fn: Callable, state: Any, job: Any) -> None:
+        try:
+            self._out = (True, fn(state, job))
+        except Exception as exc:  # like a Future: raised when the result is asked for
+            self._out = (False, exc)
+
+    def result(self) -> Any:
+        ok, value = self._out
+        if not ok:
+            raise value
+        return value
+
+
+@contextmanager
+def pool(fn: Callable[[Any, J], R], *, state: Any = None, processes: int = 1) -> Iterator[Callable[[J], Any]]:
+    """A pool of ``processes`` workers that jobs can be handed to as they become known.
+
+    Yields ``submit(job)``, which returns an object whose ``result()`` is
+    ``fn(state, job)`` (waiting for it; a worker's exception is raised
+    again).  Jobs run in the order they are submitted, so a caller can
+    submit the jobs of a second stage when the first stage's results it
+    needs arrive, in the same workers.  ``state`` reaches the workers as in
+    :func:`map_jobs`.  With one process each job runs in this process when
+    submitted.  An exception or Ctrl-C in the block terminates the workers;
+    leaving it normally waits for them.
+    """
+    processes = positive_int("processes", processes)
+    if processes == 1:
+        yield lambda job: _Done(fn, state, job)
+        return
+    ex = ProcessPoolExecutor(max_workers=processes, initializer=_init, initargs=(fn, state))
+    try:
+        yield lambda job: ex.submit(_call, job)
+    except BaseException:
+        _abandon(ex)
+        raise
+    ex.shutdown(wait=True)
+
+
 class _Later:
     """:func:`beside` on one process: ``fn(state, job)`` runs when its result is first asked for."""
 
@@ -170,4 +213,4 @@ def beside(fn: Callable[[Any, J], R], job: J, *, state: Any = None, processes: i
     ex.shutdown(wait=True)
 
 
-__all__ = ["map_jobs", "beside"]
+__all__ = ["map_jobs", "beside", "pool"]

@@ -272,7 +272,7 @@ class _RimSocket:
 
 def test_a_sweep_past_its_peak_ends_at_a_failed_solve_that_shows_the_fall(monkeypatch):
     """No retries at 2.5 mm: the failed solve's force already says the ratio fell by more than 0.02."""
-    import shoulder_drake.contact.stability as S
+    import shoulder_drake.contact._sweeps as S
 
     calls = []
     real = S.newton_broyden
@@ -447,6 +447,38 @@ def test_stability_ratios_count_their_contact_queries(plant, method):
     assert np.array_equal(r.ratios, stability_ratios(plant, 50.0, angles_deg=(0.0, 90.0), method=method).ratios)
 
 
+def test_opposite_directions_are_paired_and_the_pair_changes_no_ratio(plant):
+    """Opposite directions meet at delta = 0: the second sweep starts from the first's solve there, and
+    gives what its own sweep from the seat gives (the mirrored solve is exact; -d and the direction of
+    angle + pi differ by rounding only)."""
+    from shoulder_drake.contact import stability
+
+    assert stability._pairs(np.radians([0.0, 45.0, 180.0, 90.0, 225.0, 300.0])) == [(0, 2), (1, 4), (3,), (5,)]
+    assert stability._pairs(np.radians([0.0, 90.0])) == [(0,), (1,)]
+    assert stability._pairs(np.radians([350.0, 170.0])) == [(0, 1)]
+    seat = stability._seat(plant, 120.0, plant.articular.normal)
+    counted = _CountingPlant(plant)
+    (r0, p0, q0), (r1, p1, q1) = stability._displacement_pair(counted, (0.0, np.pi), 120.0, None, seat)
+    assert q0 + q1 == counted.calls
+    alone = stability._displacement_sweep(plant, stability._direction(plant, np.pi), 120.0, stability.STEP_M,
+                                          stability.MAX_TRANSLATION_M, None, seat)
+    assert abs(r1 - alone[0]) < 1e-9 and p1 == alone[1] and q1 < alone[2]
+    assert abs(r0 - stability._displacement_sweep(plant, stability._direction(plant, 0.0), 120.0, stability.STEP_M,
+                                                  stability.MAX_TRANSLATION_M, None, seat)[0]) == 0.0
+
+
+def test_newton_stop_rule_can_end_at_the_start():
+    def r(x):
+        return np.array([x[0] - 2.0]), float(x[0])
+
+    res = newton_broyden(r, np.array([0.0]), converged=lambda v: abs(v[0]) < 1e-12, max_iterations=5,
+                         jacobian=np.eye(1), stop=lambda x, aux: "far" if aux < 1.0 else None, stop_at_start=True)
+    assert (res.why, res.evaluations, res.iterations, res.converged) == ("far", 1, 0, False)
+    res = newton_broyden(r, np.array([0.0]), converged=lambda v: abs(v[0]) < 1e-12, max_iterations=5,
+                         jacobian=np.eye(1), stop=lambda x, aux: "far" if aux < 1.0 else None)
+    assert res.converged and res.x[0] == 2.0  # without it the rule is checked after steps only
+
+
 def test_single_direction_ratios_equal_a_table_row(plant):
     """displacement_ratio / force_ratio solve their own seat the way a table row does: the same numbers."""
     a = plant.articular
@@ -484,9 +516,9 @@ def test_damaged_stability_rows_are_rebuilt(plant, tmp_path, monkeypatch, warnin
     monkeypatch.setenv("SHOULDER_DRAKE_CACHE", str(tmp_path))
     calls = []
 
-    def fake_job(cp, job):  # the cache is under test, not the ratios: a cheap stand-in for one direction
+    def fake_job(cp, job):  # the cache is under test, not the ratios: a cheap stand-in for a job's directions
         calls.append(job)
-        return 0.25 + job[0], 1e-3, 7
+        return [(0.25 + angle, 1e-3, 7) for angle in job[0]]
 
     def fake_seat(cp, C, n):  # and a row's seat, which the stand-in does not use
         return stability._Seat(p_J_m=np.zeros(3), jacobian=None, force_J_N=np.zeros(3), queries=0, seated=False)

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from shoulder_drake._pool import beside, map_jobs
+from shoulder_drake._pool import beside, map_jobs, pool
 
 
 def _pid_and(state, job):
@@ -76,6 +76,22 @@ def test_an_error_in_the_block_stops_the_worker(tmp_path):
 
 def test_map_jobs_keeps_the_order():
     assert [v for _, v in map_jobs(_pid_and, [1, 2, 3], state=10, processes=2)] == [11, 12, 13]
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+def test_pool_takes_a_second_stage_built_from_the_first(processes):
+    """Jobs handed in as earlier results arrive run in the same workers, and a failure is raised again."""
+    with pool(_pid_and, state=10, processes=processes) as submit:
+        first = [submit(j) for j in (1, 2)]
+        second = [submit(f.result()[1]) for f in first]  # built from the first stage's values
+        values = [f.result()[1] for f in second]
+        pids = {f.result()[0] for f in first + second}
+    assert values == [21, 22]
+    assert (pids == {os.getpid()}) if processes == 1 else (os.getpid() not in pids)
+    with pool(_fail, processes=processes) as submit:
+        fut = submit(3)
+        with pytest.raises(ValueError, match="bad job 3"):
+            fut.result()
 
 
 class _Planted:

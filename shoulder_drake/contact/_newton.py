@@ -105,7 +105,8 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
                    linear: str = "solve", singular_step: Callable[[np.ndarray], np.ndarray] | None = None,
                    backtrack: Backtrack | None = None,
                    stop: Callable[[np.ndarray, Any], str | None] | None = None,
-                   check_last: bool = True, r0: np.ndarray | None = None) -> NewtonResult:
+                   check_last: bool = True, r0: np.ndarray | None = None,
+                   stop_at_start: bool = False) -> NewtonResult:
     """Solve r(x) = 0 by Newton steps on a Broyden-updated Jacobian.
 
     Parameters
@@ -123,6 +124,7 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
     singular_step : r -> dx used when ``solve`` finds J singular; None stops with ``why="singular"``
     backtrack : halve steps that do not lower |r| (None: take every full step)
     stop : (x, aux) -> reason or None, checked after each step (e.g. the head left the socket)
+    stop_at_start : check ``stop`` at ``x0`` too, before the first step (not with ``r0``)
     check_last : test convergence once more after the last step (otherwise a run that
         used every step reports ``max_iterations`` whatever its last residual)
     r0 : (m,) the residual at ``x0`` when the caller knows it (a warm start from an earlier solve of
@@ -164,6 +166,10 @@ def newton_broyden(residual: Residual, x0: np.ndarray, *, converged: Callable[[n
 
     if not np.all(np.isfinite(r)):
         return result(0, False, "non_finite")
+    if stop_at_start and stop is not None and aux is not _NOT_EVALUATED and not done(r):
+        why = stop(x, aux)
+        if why:
+            return result(0, False, why)
     if (J is None or (backtrack is not None and backtrack.refresh)) and fd_steps is None:
         raise InputError("fd_steps must be given when jacobian is None or the backtracking refreshes it (the "
                          "Jacobian is formed by forward differences), given neither.")

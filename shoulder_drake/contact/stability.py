@@ -12,6 +12,9 @@ back with C and has no sideways component; the contact force's component
 against the direction is the resisting shear.  Its peak over delta is the
 ratio; the sweep stops once the curve has fallen 0.02 below its peak at
 least 0.5 mm past it (stopping later changed none of 48 ratios checked).
+That last solve ends as soon as an iterate shows the fall with room to
+spare (the shear plus the residual left below the stop line).  Opposite
+directions share their solve at delta = 0, where they meet.
 
 Force-controlled (``method="force"``): bisection on the shear S with full
 3-DOF static equilibria under -C n + S d; the largest S that still has an
@@ -20,9 +23,10 @@ few hundredths (tested).
 
 Tables of ratios at several compressions (:func:`stability_table`) solve
 each row's seat (the head under the compression alone, where its sweeps
-start) and run all the direction sweeps in one process pool
-(:func:`shoulder_drake._pool.map_jobs`, the plant reaching the workers by
-pickling its recipe under ``spawn``) and keep each row in the cache
+start) and then the row's direction sweeps, two opposite directions a job,
+all in one process pool (:func:`shoulder_drake._pool.pool`: a row's sweeps
+are queued when its seat is in; the plant reaches the workers by pickling
+its recipe under ``spawn``) and keep each row in the cache
 (``stability/``, a checksummed JSON entry keyed by the plant and the sweep;
 a damaged or implausible row is rebuilt).
 """
@@ -38,11 +42,11 @@ from .. import _cache
 from .._checks import positive
 from .._json import jsonable
 from .._log import Bar, get_logger
-from .._pool import map_jobs
+from .._pool import pool
 from .._repr import summary_repr
 from ..anatomy.glenoid import DIRECTION_NAMES
 from ..errors import InputError
-from ._newton import newton_broyden
+from ._sweeps import _direction, _displacement_sweep, _frame, _pairs, _Seat
 from .equilibrium import SEATED, solve_equilibrium
 from .plant import ContactPlant
 
@@ -107,18 +111,6 @@ class StabilityRatios:
         return tuple(float(r) for r in self.ratios)
 
 
-def _frame(cp: ContactPlant, frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if frame is None:
-        return cp.articular.normal, cp.articular.superior, cp.articular.anterior
-    n, s, a = (np.asarray(v, float) for v in frame)
-    return n, s, a
-
-
-def _direction(cp: ContactPlant, angle: float, frame=None) -> np.ndarray:
-    _, s, a = _frame(cp, frame)
-    return np.cos(angle) * s + np.sin(angle) * a
-
-
 def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
                        step_m: float = STEP_M, max_translation_m: float = MAX_TRANSLATION_M,
                        frame=None) -> tuple[float, float]:
@@ -144,26 +136,9 @@ def displacement_ratio(cp: ContactPlant, angle: float, compression_N: float = DE
     """
     C = positive("compression_N", compression_N)
     seat = _seat(cp, C, _seat_normal(cp, "displacement", frame))
-    best, best_delta, _ = _displacement_sweep(cp, angle, C, step_m, max_translation_m, frame, seat)
+    best, best_delta, _, _ = _displacement_sweep(cp, _direction(cp, angle, frame), C, step_m, max_translation_m,
+                                                 frame, seat)
     return best, best_delta
-
-
-@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
-class _Seat:
-    """The head's seat under a compression alone (no shear): where a row's sweeps start.
-
-    p_J_m : (3,) m; jacobian : (3, 3) N/m or None (the seat solve's Broyden Jacobian of the contact
-    force); force_J_N : (3,) N, the contact force there; queries : its contact evaluations; seated : it
-    converged
-    """
-
-    p_J_m: np.ndarray
-    jacobian: np.ndarray | None
-    force_J_N: np.ndarray
-    queries: int
-    seated: bool
-
-    __repr__ = summary_repr
 
 
 def _seat(cp: ContactPlant, C: float, n: np.ndarray) -> _Seat:
@@ -179,81 +154,18 @@ def _seat_normal(cp: ContactPlant, method: str, frame=None) -> np.ndarray:
     return _frame(cp, frame)[0] if method == "displacement" else cp.articular.normal
 
 
-def _displacement_sweep(cp: ContactPlant, angle: float, C: float, step_m: float, max_translation_m: float,
-                        frame, seat: _Seat) -> tuple[float, float, int]:
-    """:func:`displacement_ratio`'s (ratio, peak translation m) from ``seat``, and the contact queries the
-    sweep made (the seat's not included)."""
-    n = _frame(cp, frame)[0]
-    d = _direction(cp, angle, frame)
-    e = np.cross(n, d)
-    queries = 0
-
-    def g(delta: float, x: np.ndarray):
-        nonlocal queries
-        queries += 1
-        cp.set_pose(np.eye(3), delta * d + x[0] * n + x[1] * e)
-        F, _ = cp.contact()
-        return np.array([F @ n - C, F @ e]), F
-
-    def solve(delta: float, x0: np.ndarray, J0):
-        return newton_broyden(lambda y: g(delta, y), x0, converged=lambda r: abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C,
-                              max_iterations=30, jacobian=J0, fd_steps=(5e-6, 5e-6), step_limits=5e-4,
-                              check_last=False)
-
-    if seat.seated and seat.jacobian is not None:  # the seat, held at delta = 0 (its d component dropped)
-        B = np.column_stack([n, e])
-        x, J = np.array([seat.p_J_m @ n, seat.p_J_m @ e]), B.T @ seat.jacobian @ B
-    else:
-        x, J = np.array([-2e-5, 0.0]), None
-    x_prev = None
-    x_ok = x.copy()  # the last converged (z, w): a failed solve restarts from it, not from where it stopped
-    delta_ok = 0.0
-    best, best_delta, delta = 0.0, 0.0, 0.0
-
-    def falling(F: np.ndarray) -> bool:
-        # Past a peak: the head is riding over the rim.  (Not before one: a turned socket can push the
-        # head forwards at first, ratio < 0.)
-        return best > 0 and delta > best_delta + 5e-4 and -(F @ d) / C < best - 0.02
-
-    while delta <= max_translation_m:
-        x_last = x.copy()
-        if x_prev is not None:  # secant predictor along the path: saves Newton steps
-            x = x + (x - x_prev)
-        res = solve(delta, x, J)
-        if not res.converged and falling(res.aux) and abs(res.aux @ n - C) <= 0.25 * C:
-            # Past the peak and falling already, with the head pressing near C (not lost): the sweep
-            # ends at this delta, so the retries below (which keep a failure from poisoning later
-            # deltas) have nothing to protect.  (They cost 118 queries at 1200 N superior; the default,
-            # no-labrum and -10 deg version tables are identical without them, 7-8 % fewer queries.)
-            break
-        # A stale Broyden Jacobian or a predictor past a kink (the head
-        # leaving the cartilage for the labrum) sends Newton astray, and one
-        # failure used to poison every later delta (a ratio of 0 at 50 N
-        # antero-superior).  Retry from the last converged point with fresh
-        # finite-difference Jacobians: in one step, then in four sub-steps
-        # (high compressions, where the head sinks half a millimetre in).
-        for fracs in ((1.0,), (0.25, 0.5, 0.75, 1.0)):
-            if res.converged:
-                break
-            y = x_ok
-            for frac in fracs:
-                res = solve(delta_ok + frac * (delta - delta_ok) if frac < 1.0 else delta, y, None)
-                if not res.converged:
-                    break
-                y = res.x
-        x, J, F = res.x, res.J, res.aux
-        if res.converged:
-            x_ok, delta_ok = x.copy(), delta
-        else:  # carry nothing of a failed solve into the next delta
-            x, J, x_last = x_ok.copy(), None, x_ok.copy()
-        x_prev = x_last
-        ratio = -(F @ d) / C
-        if res.converged and ratio > best:
-            best, best_delta = ratio, delta
-        elif falling(F):
-            break
-        delta += step_m
-    return best, best_delta, queries
+def _displacement_pair(cp: ContactPlant, angles: tuple[float, ...], C: float, frame, seat: _Seat
+                       ) -> list[tuple[float, float, int]]:
+    """(ratio, peak translation m, queries) of one direction or of two opposite ones; the second starts
+    from the first's delta = 0 solve (its queries are counted once, with the first)."""
+    d = _direction(cp, angles[0], frame)
+    best, peak, q, first = _displacement_sweep(cp, d, C, STEP_M, MAX_TRANSLATION_M, frame, seat)
+    out = [(best, peak, q)]
+    if len(angles) == 2:
+        best, peak, q, _ = _displacement_sweep(cp, -d, C, STEP_M, MAX_TRANSLATION_M, frame, seat,
+                                               None if first is None else first.mirrored())
+        out.append((best, peak, q))
+    return out
 
 
 def force_ratio(cp: ContactPlant, angle: float, compression_N: float = DEFAULT_COMPRESSION_N,
@@ -285,13 +197,24 @@ def _force_sweep(cp: ContactPlant, angle: float, C: float, max_translation_m: fl
     return lo, queries
 
 
-def _ratio_job(cp: ContactPlant, job: tuple) -> tuple[float, float, int]:
-    """One direction of one row: (ratio, peak translation m or NaN, contact queries), in a pool worker or here."""
-    angle, C, method, frame, seat = job
+def _ratio_job(cp: ContactPlant, job: tuple) -> list[tuple[float, float, int]]:
+    """The directions of one job of one row (two opposite ones, or one): (ratio, peak translation m or
+    NaN, contact queries) each, in a pool worker or here."""
+    angles, C, method, frame, seat = job
     if method == "displacement":
-        return _displacement_sweep(cp, angle, C, STEP_M, MAX_TRANSLATION_M, frame, seat)
-    ratio, queries = _force_sweep(cp, angle, C, FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS, seat)
-    return ratio, float("nan"), queries
+        return _displacement_pair(cp, angles, C, frame, seat)
+    out = []
+    for angle in angles:
+        ratio, queries = _force_sweep(cp, angle, C, FORCE_MAX_TRANSLATION_M, FORCE_ITERATIONS, seat)
+        out.append((ratio, float("nan"), queries))
+    return out
+
+
+def _table_job(cp: ContactPlant, job: tuple):
+    """A stability table's pool job: a row's seat (``("seat", C, n)``) or a :func:`_ratio_job`."""
+    if job[0] == "seat":
+        return _seat(cp, job[1], job[2])
+    return _ratio_job(cp, job[1:])
 
 
 def _names(angles: np.ndarray) -> tuple[str, ...]:
@@ -383,13 +306,28 @@ def stability_table(cp: ContactPlant, compressions_N, angles_deg=ANGLES_DEG, met
     todo = [c for c in Cs if c not in rows]
     if todo:
         t0 = time.perf_counter()
-        # Each row's seat first, here, once for all its directions (they all start from it): ~12 queries a
-        # row, less than a second pool's start costs where workers are spawned rather than forked.
-        seats = [_seat(cp, c, _seat_normal(cp, method, fr)) for c in todo]
-        jobs = [(float(a), c, method, fr, seat) for c, seat in zip(todo, seats) for a in angles]
-        bar = Bar(len(jobs), desc="stability table", show=len(todo) > 1, logger=log)
+        # Each row's seat first, once for all its directions (they all start from it), in the pool's
+        # workers; a row's sweeps are queued as soon as its seat is in.  Opposite directions share a job:
+        # they meet at delta = 0 (see _Start).
+        groups = _pairs(angles) if method == "displacement" else [(i,) for i in range(len(angles))]
+        n_seat = _seat_normal(cp, method, fr)
+        bar = Bar(len(todo) * len(groups), desc="stability table", show=len(todo) > 1, logger=log)
+        out: list[list] = []
         try:
-            out = map_jobs(_ratio_job, jobs, state=cp, processes=processes, on_result=lambda i, r: bar.advance())
+            with pool(_table_job, state=cp, processes=min(processes, len(todo) * len(groups))) as submit:
+                pending = [submit(("seat", c, n_seat)) for c in todo]
+                seats, sweeps = [], []
+                for c, fut in zip(todo, pending):
+                    seats.append(fut.result())
+                    sweeps.append([submit(("sweep", tuple(float(angles[i]) for i in g), c, method, fr, seats[-1]))
+                                   for g in groups])
+                for futs in sweeps:
+                    row = [None] * len(angles)
+                    for g, fut in zip(groups, futs):
+                        for i, r in zip(g, fut.result()):
+                            row[i] = r
+                        bar.advance()
+                    out.extend(row)
         finally:
             bar.close()
         elapsed = time.perf_counter() - t0

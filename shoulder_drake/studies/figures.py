@@ -79,9 +79,10 @@ def _note(ax, x: float, y: float, text: str, va: str) -> None:
 #: The figures, in the order they are written.
 FIGURES = ("fig36_moment_arms.png", "fig37_muscle_forces.png", "fig38_joint_reaction.png", "fig39_translations.png",
            "fig40_rc_supplement.png")
-#: How the figures are shared out over two processes, by their drawing times (session 13, main job, median
-#: of 4: Fig. 36 0.82 s, Fig. 37 0.55 s, Figs. 38-40 0.12, 0.18, 0.09 s): 0.91 s and 0.85 s (was 1.09 and 0.67).
-_SHARES = ((FIGURES[0], FIGURES[4]), (FIGURES[1], FIGURES[2], FIGURES[3]))
+#: How the figures are shared out over two processes, by their drawing times (session 17, main job, one
+#: process: Fig. 36 0.60 s, Fig. 37 0.48 s, Figs. 38-40 0.11, 0.31, 0.07 s): 0.78 s and 0.79 s (session
+#: 13's shares, Figs. 36 + 40 and 37-39, were 0.67 s and 0.90 s by then).
+_SHARES = ((FIGURES[0], FIGURES[2], FIGURES[4]), (FIGURES[1], FIGURES[3]))
 #: Fixed margins (figure fractions): what ``tight_layout`` found for the main job, padded by about
 #: 1 % for longer tick labels.  ``tight_layout`` measured every tick label and title once more
 #: and left a layout placeholder that made ``savefig`` draw the figure twice: half the drawing time.

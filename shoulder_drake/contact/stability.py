@@ -243,7 +243,8 @@ def stability_ratios(cp: ContactPlant, compression_N: float = DEFAULT_COMPRESSIO
 
 
 #: Bump when the ratio computation changes, so cached tables are not reused.
-TABLE_VERSION = 7  # 7: a row's sweeps start from its seat under the compression alone (18 % fewer queries)
+# 8: opposite directions share delta = 0 (the ratios move by <= 1e-12, rounding); 7: rows start from their seat
+TABLE_VERSION = 8
 
 
 def _row_entry(cp: ContactPlant, c: float, method: str, angles: np.ndarray, fr) -> str:

@@ -6,7 +6,7 @@ import importlib
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import shoulder_drake as sd
@@ -155,6 +155,7 @@ def test_table_fmax_lets_stress_and_activation_differ(tmp_path, anatomy):
 
 
 @given(k=st.integers(0, 4), hand=st.floats(0.0, 40.0), scale=st.floats(0.3, 1.0))
+@example(k=2, hand=32.75, scale=0.40625)  # OSQP needed 40,500 iterations here: once not_converged
 @settings(max_examples=10, deadline=None)
 def test_asfe_is_stable_or_certified(anatomy, sweep, k, hand, scale):
     """With a stability criterion ASFE ends stable, or infeasible with an LP certificate: never balanced and

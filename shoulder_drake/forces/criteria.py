@@ -24,7 +24,8 @@ every edge (k, h) of the criterion's polygon gives k . S <= h C, linear in
 F; plus C >= 0.  The status says what OSQP found: ``solved`` (its
 ``optimal``, kept as ``details["method_status"]``; OSQP's own word is
 ``details["solver_status"]``), ``infeasible`` (OSQP's primal-infeasibility certificate) or
-``not_converged`` (iteration limit, inaccurate solution, or a polished
+``not_converged`` (iteration limit, after one continued run of
+``RETRY_MAX_ITER`` iterations; inaccurate solution; or a polished
 solution whose moment residual exceeds 0.1 % of the external moment).
 """
 
@@ -49,6 +50,8 @@ MIN_MAX_SLACK = 1e-2
 
 _SETTINGS = dict(verbose=False, eps_abs=1e-9, eps_rel=1e-9, eps_prim_inf=1e-7, eps_dual_inf=1e-7,
                  polishing=True, max_iter=20000, polish_refine_iter=10)
+#: OSQP iterations of the one retry after a run that used its ``max_iter`` (continued from its last iterate).
+RETRY_MAX_ITER = 200000
 
 
 def _stability_rows(problem: ForceProblem, criterion) -> tuple[np.ndarray, np.ndarray]:
@@ -164,6 +167,14 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
         settings = dict(_SETTINGS, max_iter=200000, eps_abs=1e-8, eps_rel=1e-8)
     solver.setup(P, q, A, np.concatenate(lo), np.concatenate(hi), **settings)
     res = solver.solve(raise_error=False)
+    iterations = int(res.info.iter)
+    if res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
+        # A cone that barely admits a balance can need twice the usual budget (40,500 iterations at 40 deg
+        # with the supraspinatus torn, 33 N in the hand and 0.41 x the default limits): go on from where
+        # the first run stopped (OSQP warm-starts from its last iterate) rather than report no solution.
+        solver.update_settings(max_iter=RETRY_MAX_ITER)
+        res = solver.solve(raise_error=False)
+        iterations += int(res.info.iter)
     status_val = res.info.status_val
     x = res.x[:K] if res.x is not None else np.zeros(K)
     if status_val in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
@@ -175,7 +186,7 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
         status = "not_converged"
         F = np.clip(np.nan_to_num(x) * scale, 0.0, fmax)
     return make_solution(problem, method, status, F, stability, time.perf_counter() - t0,
-                         solver="osqp", solver_status=res.info.status, iterations=int(res.info.iter),
+                         solver="osqp", solver_status=res.info.status, iterations=iterations,
                          polish=int(res.info.status_polish))
 
 

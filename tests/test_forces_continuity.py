@@ -210,3 +210,27 @@ def test_asfe_with_load_dependent_limits_is_stable_or_certified(anatomy, sweep, 
         assert s.stable
     else:
         assert not stable_set_exists(prob, crit) and "certificate" in s.detail("stop_reason")
+
+
+def test_rows_feasible_is_an_exact_lp():
+    from shoulder_drake.forces.criteria import _rows_feasible
+
+    A = np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])  # x1 + x2 = 1, 0 <= x <= cap
+    for cap, feasible in ((0.4, False), (0.5, True), (0.6, True)):
+        assert _rows_feasible(A, np.array([1.0, 0.0, 0.0]), np.array([1.0, cap, cap])) == feasible
+
+
+@pytest.mark.parametrize("M, status", [(1.0, "solved"), (100.0, "infeasible")])
+def test_qp_at_its_iteration_limit_is_decided_not_left_unconverged(monkeypatch, M, status):
+    """A run that uses up OSQP's budget goes on (a feasible load) or is certified infeasible by an LP on the
+    same rows (a load no forces can balance): never ``not_converged`` for want of iterations."""
+    import shoulder_drake.forces.criteria as cr
+
+    monkeypatch.setattr(cr, "_SETTINGS", dict(cr._SETTINGS, max_iter=3))  # every first run stops at the limit
+    prob = planar([0.02, 0.03], [4e-4, 6e-4], M)
+    s = solve_forces(prob, "sum-force2")
+    assert s.status == status and dict(s.details)["iterations"] >= 3
+    if status == "solved":
+        assert np.linalg.norm(prob.residual(s.forces_N)) <= 1e-3 * M
+    else:  # decided by the LP, without the continued run
+        assert dict(s.details)["solver_status"] == "infeasible (LP on the same rows)"

@@ -27,6 +27,9 @@ F; plus C >= 0.  The status says what OSQP found: ``solved`` (its
 ``not_converged`` (iteration limit, after one continued run of
 ``RETRY_MAX_ITER`` iterations; inaccurate solution; or a polished
 solution whose moment residual exceeds 0.1 % of the external moment).
+A run that stops at the iteration limit is first checked by an LP on
+the same rows (HiGHS): when no forces satisfy them the status is
+``infeasible`` at once, without the continued run.
 """
 
 from __future__ import annotations
@@ -168,10 +171,17 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     solver.setup(P, q, A, np.concatenate(lo), np.concatenate(hi), **settings)
     res = solver.solve(raise_error=False)
     iterations = int(res.info.iter)
+    lo_all, hi_all = np.concatenate(lo), np.concatenate(hi)
     if res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
-        # A cone that barely admits a balance can need twice the usual budget (40,500 iterations at 40 deg
-        # with the supraspinatus torn, 33 N in the hand and 0.41 x the default limits): go on from where
-        # the first run stopped (OSQP warm-starts from its last iterate) rather than report no solution.
+        # Near the edge of feasibility OSQP can use up its budget on either side of it.  An LP on the same
+        # rows (HiGHS, exact) says which side: no forces at all is infeasible, reported at once; otherwise
+        # go on from where the run stopped (OSQP warm-starts from its last iterate), as a cone that barely
+        # admits a balance can need twice the usual budget (40,500 iterations at 40 deg with the
+        # supraspinatus torn, 33 N in the hand and 0.41 x the default limits).
+        if not _rows_feasible(A, lo_all, hi_all):
+            return make_solution(problem, method, "infeasible", np.zeros(K), stability, time.perf_counter() - t0,
+                                 solver="osqp + highs", solver_status="infeasible (LP on the same rows)",
+                                 iterations=iterations, polish=int(res.info.status_polish))
         solver.update_settings(max_iter=RETRY_MAX_ITER)
         res = solver.solve(raise_error=False)
         iterations += int(res.info.iter)
@@ -188,6 +198,19 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     return make_solution(problem, method, status, F, stability, time.perf_counter() - t0,
                          solver="osqp", solver_status=res.info.status, iterations=iterations,
                          polish=int(res.info.status_polish))
+
+
+def _rows_feasible(A, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Is there an x with lo <= A x <= hi (the QP's own rows)?  An LP, HiGHS."""
+    from scipy.optimize import linprog
+
+    A = A.toarray() if sp.issparse(A) else np.asarray(A, float)
+    eq = lo == hi
+    up, down = ~eq & np.isfinite(hi), ~eq & np.isfinite(lo)
+    res = linprog(np.zeros(A.shape[1]), A_ub=np.vstack([A[up], -A[down]]), b_ub=np.r_[hi[up], -lo[down]],
+                  A_eq=A[eq] if eq.any() else None, b_eq=lo[eq] if eq.any() else None, bounds=(None, None),
+                  method="highs")
+    return res.status != 2
 
 
 def _balanced(problem: ForceProblem, F: np.ndarray) -> bool:

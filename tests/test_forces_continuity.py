@@ -234,3 +234,22 @@ def test_qp_at_its_iteration_limit_is_decided_not_left_unconverged(monkeypatch, 
         assert np.linalg.norm(prob.residual(s.forces_N)) <= 1e-3 * M
     else:  # decided by the LP, without the continued run
         assert dict(s.details)["solver_status"] == "infeasible (LP on the same rows)"
+
+
+def test_stabilise_goes_on_past_its_iteration_limit(anatomy, sweep, monkeypatch):
+    """A piece the LP says admits stable forces is not dropped when OSQP stops at its limit: the run goes on
+    (the torn-subscapularis case at 60 deg with 20 N was left unstable that way)."""
+    import shoulder_drake.forces._asfe_completion as comp
+
+    prob = ForceProblem.from_paths(anatomy, sweep[2], arm_weight(sweep[2].pose, hand_load_N=20.0),
+                                   glenoid=anatomy.glenoid, disable=("SSP1", "SSP2"))
+    crit = RatioCriterion(limits=tuple(0.6 * np.asarray(sd.forces.DEFAULT_LIMITS)))
+    F = solve_forces(prob, "sum-force2").forces_N  # unconstrained: outside the tighter cone
+    assert not crit.evaluate(prob.glenoid, prob.joint_reaction_J_N(F)).stable
+    cuff = np.array([i.startswith(("SSP", "ISP", "SSC", "TMIN")) for i in prob.ids])
+    full = comp.stabilise(prob, crit, F, cuff)
+    monkeypatch.setattr(comp, "STABILISE_MAX_ITER", 3)  # every first run stops at the limit
+    short = comp.stabilise(prob, crit, F, cuff)
+    assert full is not None and short is not None and short[1] == full[1]
+    assert crit.evaluate(prob.glenoid, prob.joint_reaction_J_N(short[0])).stable
+    assert np.allclose(short[0], full[0], atol=0.05)

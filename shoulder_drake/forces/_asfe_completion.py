@@ -7,7 +7,11 @@ from functools import cached_property
 
 import numpy as np
 
+from .criteria import RETRY_MAX_ITER
 from .problem import ForceProblem
+
+#: OSQP iterations of :func:`stabilise`'s first run on a piece (then :data:`~.criteria.RETRY_MAX_ITER` more).
+STABILISE_MAX_ITER = 40000
 
 
 class _Completer:
@@ -97,8 +101,13 @@ def stabilise(problem: ForceProblem, stability, F: np.ndarray, cuff: np.ndarray,
             solver = osqp.OSQP()
             solver.setup(sp.identity(K, format="csc"), -y_run, A, np.r_[rhs, lo, np.full(len(G), -np.inf)],
                          np.r_[rhs, up, g0], verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True,
-                         max_iter=40000)
+                         max_iter=STABILISE_MAX_ITER)
             res = solver.solve(raise_error=False)
+            if res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
+                # The piece admits forces (an LP said so): a cone that barely does can need more iterations.
+                # Go on from the last iterate rather than drop the piece (as criteria._solve_qp does).
+                solver.update_settings(max_iter=RETRY_MAX_ITER)
+                res = solver.solve(raise_error=False)
             if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
                 continue
             F_out = np.clip(res.x, lo, up) * fmax

@@ -118,22 +118,6 @@ def map_jobs(fn: Callable[[Any, J], R], jobs: Sequence[J], *, state: Any = None,
     return out
 
 
-class _Done:
-    """A result computed at once (:func:`pool` on one process), read like a Future."""
-
-    def __init__(self, fn: Callable, state: Any, job: Any) -> None:
-        try:
-            self._out = (True, fn(state, job))
-        except Exception as exc:  # like a Future: raised when the result is asked for
-            self._out = (False, exc)
-
-    def result(self) -> Any:
-        ok, value = self._out
-        if not ok:
-            raise value
-        return value
-
-
 @contextmanager
 def pool(fn: Callable[[Any, J], R], *, state: Any = None, processes: int = 1) -> Iterator[Callable[[J], Any]]:
     """A pool of ``processes`` workers that jobs can be handed to as they become known.
@@ -144,12 +128,13 @@ def pool(fn: Callable[[Any, J], R], *, state: Any = None, processes: int = 1) ->
     submit the jobs of a second stage when the first stage's results it
     needs arrive, in the same workers.  ``state`` reaches the workers as in
     :func:`map_jobs`.  With one process each job runs in this process when
-    submitted.  An exception or Ctrl-C in the block terminates the workers;
+    its result is first asked for (as :func:`beside`'s).  An exception or
+    Ctrl-C in the block terminates the workers;
     leaving it normally waits for them.
     """
     processes = positive_int("processes", processes)
     if processes == 1:
-        yield lambda job: _Done(fn, state, job)
+        yield lambda job: _Later(fn, state, job)
         return
     ex = ProcessPoolExecutor(max_workers=processes, initializer=_init, initargs=(fn, state))
     try:

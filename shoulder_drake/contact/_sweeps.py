@@ -15,6 +15,9 @@ from .._repr import summary_repr
 from ._newton import newton_broyden
 from .plant import ContactPlant
 
+#: How far below its peak the shear must fall (in units of C) for a sweep to end there.
+FALL = 0.02
+
 
 def _frame(cp: ContactPlant, frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if frame is None:
@@ -93,7 +96,7 @@ def _displacement_sweep(cp: ContactPlant, d: np.ndarray, C: float, step_m: float
         # by less than the residual (0.01-0.03 at 1-5 % of C, measured), so they would confirm it.
         # Saves 2-4 queries of each sweep's last solve; every ratio is unchanged.
         left = max(abs(F @ n - C), abs(F @ e)) / C
-        return "fallen" if left < 0.1 and -(F @ d) / C + left < best - 0.02 else None
+        return "fallen" if left < 0.1 and -(F @ d) / C + left < best - FALL else None
 
     def solve(delta: float, x0: np.ndarray, J0, stop=None):
         return newton_broyden(lambda y: g(delta, y), x0, converged=lambda r: abs(r[0]) < 1e-3 * C and abs(r[1]) < 1e-3 * C,
@@ -111,21 +114,24 @@ def _displacement_sweep(cp: ContactPlant, d: np.ndarray, C: float, step_m: float
     best, best_delta, delta = 0.0, 0.0, 0.0
     first = None
 
+    def past_peak() -> bool:
+        # At least 0.5 mm past a peak.  (Not before one: a turned socket can push the head forwards at
+        # first, ratio < 0.)
+        return best > 0 and delta > best_delta + 5e-4
+
     def falling(F: np.ndarray) -> bool:
-        # Past a peak: the head is riding over the rim.  (Not before one: a turned socket can push the
-        # head forwards at first, ratio < 0.)
-        return best > 0 and delta > best_delta + 5e-4 and -(F @ d) / C < best - 0.02
+        # Past a peak and fallen below it: the head is riding over the rim.
+        return past_peak() and -(F @ d) / C < best - FALL
 
     while delta <= max_translation_m:
         x_last = x.copy()
         if start is not None:  # delta = 0, solved by the opposite direction's sweep
             x_last, x, J, F = start.x_start.copy(), start.x.copy(), start.J.copy(), start.F_J_N
-            x_ok, converged = x.copy(), True
+            converged = True
         else:
             if x_prev is not None:  # secant predictor along the path: saves Newton steps
                 x = x + (x - x_prev)
-            past = best > 0 and delta > best_delta + 5e-4
-            res = solve(delta, x, J, confirmed_fall if past else None)
+            res = solve(delta, x, J, confirmed_fall if past_peak() else None)
             if not res.converged and falling(res.aux) and abs(res.aux @ n - C) <= 0.25 * C:
                 # Past the peak and falling already, with the head pressing near C (not lost): the sweep
                 # ends at this delta, so the retries below (which keep a failure from poisoning later

@@ -168,10 +168,10 @@ def _solve_qp(problem: ForceProblem, method: str = "sum-activation2", stability=
     settings = _SETTINGS
     if stress_cap_Pa is not None:  # many bounds active at once: OSQP needs far more iterations there
         settings = dict(_SETTINGS, max_iter=200000, eps_abs=1e-8, eps_rel=1e-8)
-    solver.setup(P, q, A, np.concatenate(lo), np.concatenate(hi), **settings)
+    lo_all, hi_all = np.concatenate(lo), np.concatenate(hi)
+    solver.setup(P, q, A, lo_all, hi_all, **settings)
     res = solver.solve(raise_error=False)
     iterations = int(res.info.iter)
-    lo_all, hi_all = np.concatenate(lo), np.concatenate(hi)
     if res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED:
         # Near the edge of feasibility OSQP can use up its budget on either side of it.  An LP on the same
         # rows (HiGHS, exact) says which side: no forces at all is infeasible, reported at once; otherwise
